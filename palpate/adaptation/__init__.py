@@ -1,0 +1,1 @@
+"""Forward model, PIG learning of the angle shift, confidence and strategies (to come)."""

@@ -1,0 +1,80 @@
+"""The ``palpate`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _dataset_simulate(args) -> None:
+    from palpate.io import datasets
+
+    out = Path(args.out)
+    for split in datasets.SPLITS:
+        start = time.perf_counter()
+        ds = datasets.simulate(split, args.seed, progress=not args.quiet)
+        path = datasets.save(ds, out / f"{split}.nc")
+        print(f"wrote {path} ({time.perf_counter() - start:.1f} s)")
+
+
+def _dataset_info(args) -> None:
+    from palpate.io import datasets
+
+    print(datasets.describe(datasets.load(args.path)))
+
+
+def _dataset_plot(args) -> None:
+    from palpate.analysis.figures import plot_taxel_pressures
+    from palpate.io import datasets
+
+    fig = plot_taxel_pressures(datasets.load(args.path), args.orientations)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="palpate", description="Active and adaptive Bayesian tactile perception."
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    dataset = commands.add_parser("dataset", help="simulate, inspect and plot tap datasets")
+    actions = dataset.add_subparsers(dest="action", required=True)
+
+    simulate = actions.add_parser("simulate", help="collect train.nc and test.nc, simulated")
+    simulate.add_argument("--out", required=True, help="directory to write train.nc and test.nc")
+    simulate.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    simulate.add_argument("--quiet", action="store_true", help="no progress bar")
+    simulate.set_defaults(run=_dataset_simulate)
+
+    info = actions.add_parser("info", help="summarise a dataset file")
+    info.add_argument("path")
+    info.set_defaults(run=_dataset_info)
+
+    plot = actions.add_parser("plot", help="taxel pressures along the band (paper's Figure 3)")
+    plot.add_argument("path")
+    plot.add_argument("--out", required=True, help="PNG file to write")
+    plot.add_argument("--orientations", type=float, nargs="+", default=[0.0, 80.0, 160.0],
+                      metavar="DEG", help="orientations to draw (default 0 80 160)")  # fmt: skip
+    plot.set_defaults(run=_dataset_plot)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"palpate: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Fast exact filtering in JAX: the engine that makes decisions (to come)."""

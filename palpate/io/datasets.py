@@ -1,0 +1,183 @@
+"""Datasets of taps: netCDF files (h5netcdf) validated on load, and the built-in simulated pair.
+
+A dataset holds one collection as recorded: ``taps[orientation, step, sample, taxel]`` of raw
+uint8 counts, with coordinates ``orientation_deg``, ``displacement_mm``, ``sample`` and ``taxel``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import jax
+import numpy as np
+import platformdirs
+import xarray as xr
+
+from palpate.exploration.objects import Circle
+from palpate.io.collection import collect
+from palpate.io.fingertip import FingertipParams, SimulatedFingertip
+from palpate.io.platform import SimulatedPlatform
+from palpate.models.classes import ClassSpace
+
+__all__ = ["SPLITS", "DatasetError", "default", "describe", "load", "save", "simulate", "validate"]
+
+SPLITS = ("train", "test")
+DIMS = ("orientation", "step", "sample", "taxel")
+COORDS = {"orientation": "orientation_deg", "step": "displacement_mm",
+          "sample": "sample", "taxel": "taxel"}  # fmt: skip
+N_SAMPLES, N_TAXELS = 100, 12
+# Bump when the simulator changes in a way its parameters do not show, to invalidate caches.
+SIMULATOR_VERSION = 1
+
+
+class DatasetError(ValueError):
+    """A dataset that is not what palpate expects; the message lists every problem found."""
+
+
+def validate(ds: xr.Dataset, classes: ClassSpace = ClassSpace(), *, source: str = "dataset"):
+    """Check a dataset against the format and the class space; raise `DatasetError` if wrong."""
+    problems = _problems(ds, classes)
+    if problems:
+        raise DatasetError(f"{source} is not a valid tap dataset:\n- " + "\n- ".join(problems))
+
+
+def _problems(ds: xr.Dataset, classes: ClassSpace) -> list[str]:
+    if "taps" not in ds.data_vars:
+        return [f"no variable 'taps' (found: {sorted(ds.data_vars) or 'none'})"]
+    taps = ds["taps"]
+    if taps.dims != DIMS:
+        return [f"taps has dims {taps.dims}, expected {DIMS}"]
+    problems = []
+    expected = {"orientation": classes.n_angles,
+                "step": classes.n_positions * classes.steps_per_position,
+                "sample": N_SAMPLES, "taxel": N_TAXELS}  # fmt: skip
+    for dim, size in expected.items():
+        if taps.sizes[dim] != size:
+            problems.append(f"dim '{dim}' has size {taps.sizes[dim]}, expected {size}")
+    values = taps.values
+    if values.dtype != np.uint8:
+        problems.append(f"taps has dtype {values.dtype}, expected uint8 raw counts")
+        if np.issubdtype(values.dtype, np.number):
+            nans = int(np.isnan(values).sum()) if np.issubdtype(values.dtype, np.floating) else 0
+            if nans:
+                problems.append(f"taps holds {nans} NaN values")
+            finite = values[np.isfinite(values)] if nans else values
+            if finite.size and (finite.min() < 0 or finite.max() > 255):
+                problems.append(
+                    f"taps ranges over [{finite.min():g}, {finite.max():g}], expected 0-255"
+                )
+    for dim, name in COORDS.items():
+        if name not in ds.coords:
+            problems.append(f"missing coordinate '{name}' on dim '{dim}'")
+            continue
+        coord = ds.coords[name]
+        if coord.dims != (dim,):
+            problems.append(f"coordinate '{name}' has dims {coord.dims}, expected ('{dim}',)")
+            continue
+        c = np.asarray(coord.values, float)
+        if np.isnan(c).any():
+            problems.append(f"coordinate '{name}' holds NaN")
+        elif c.size > 1 and not (np.diff(c) > 0).all():
+            problems.append(f"coordinate '{name}' is not strictly increasing")
+    if not problems:
+        problems += _spacing_problems(ds, classes)
+    return problems
+
+
+def _spacing_problems(ds: xr.Dataset, classes: ClassSpace) -> list[str]:
+    problems = []
+    for name, expected in (("orientation_deg", classes.angles_deg),
+                           ("displacement_mm", classes.displacements_mm)):  # fmt: skip
+        got = ds.coords[name].values
+        if not np.allclose(got, expected, atol=1e-6):
+            problems.append(
+                f"coordinate '{name}' runs {got[0]:g}..{got[-1]:g} in steps of "
+                f"{got[1] - got[0]:g}, expected {expected[0]:g}..{expected[-1]:g} in steps of "
+                f"{expected[1] - expected[0]:g}"
+            )
+    return problems
+
+
+def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> Path:
+    """Validate and write ``ds`` as netCDF (h5netcdf, compressed); returns the path."""
+    path = Path(path)
+    validate(ds, classes, source=f"dataset to save at {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    ds.to_netcdf(tmp, engine="h5netcdf", encoding={"taps": {"zlib": True, "complevel": 4}})
+    tmp.replace(path)  # atomic: a crash never leaves a half-written dataset under its name
+    return path
+
+
+def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Dataset:
+    """Read and validate a dataset; `DatasetError` says exactly what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no dataset at {path}")
+    try:
+        ds = xr.load_dataset(path, engine="h5netcdf")
+    except OSError as error:
+        raise DatasetError(f"{path} is not a netCDF/HDF5 file: {error}") from error
+    validate(ds, classes, source=str(path))
+    return ds
+
+
+def _split_key(seed: int, split: str):
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    return jax.random.fold_in(jax.random.PRNGKey(seed), SPLITS.index(split))
+
+
+def simulate(
+    split: str,
+    seed: int = 0,
+    *,
+    classes: ClassSpace = ClassSpace(),
+    params: FingertipParams = FingertipParams(),
+    stimulus: Circle = Circle(),
+    progress: bool = True,
+) -> xr.Dataset:
+    """Collect a dataset on the simulated rig; ``split`` and ``seed`` fix its noise."""
+    platform = SimulatedPlatform(_split_key(seed, split), SimulatedFingertip(params), stimulus)
+    return collect(platform, stimulus, classes, sample_rate_hz=params.rate_hz,
+                   attrs={"split": split, "seed": seed},
+                   progress=progress)  # fmt: skip
+
+
+def cache_dir() -> Path:
+    """Where default datasets are cached: ``$PALPATE_CACHE_DIR`` or the user's cache directory."""
+    return Path(os.environ.get("PALPATE_CACHE_DIR") or platformdirs.user_cache_dir("palpate"))
+
+
+def default(split: str, seed: int = 0, *, progress: bool = True) -> xr.Dataset:
+    """The built-in simulated dataset ``split`` ("train" or "test"), built once and cached.
+
+    The cache file's name carries a fingerprint of everything that shapes the data, so a change
+    of the simulator or its defaults rebuilds it instead of serving stale data.
+    """
+    _split_key(seed, split)  # validates the split before any work
+    spec = repr((SIMULATOR_VERSION, FingertipParams(), Circle(), ClassSpace()))
+    fingerprint = hashlib.sha256(spec.encode()).hexdigest()[:12]
+    path = cache_dir() / f"{split}-seed{seed}-{fingerprint}.nc"
+    if path.is_file():
+        return load(path)
+    ds = simulate(split, seed, progress=progress)
+    save(ds, path)
+    return ds
+
+
+def describe(ds: xr.Dataset) -> str:
+    """A short human-readable summary of a tap dataset."""
+    taps = ds["taps"]
+    rest = np.median(taps.isel(sample=slice(0, 5)).values)
+    lines = [
+        "taps: " + ", ".join(f"{d}={n}" for d, n in taps.sizes.items()) + f" ({taps.dtype})",
+        f"orientation_deg: {ds.orientation_deg.values[0]:g}..{ds.orientation_deg.values[-1]:g}",
+        f"displacement_mm: {ds.displacement_mm.values[0]:g}..{ds.displacement_mm.values[-1]:g}",
+        f"counts: min {int(taps.min())}, max {int(taps.max())}, rest (median of first samples)"
+        f" {rest:g}",
+    ]
+    lines += [f"{k}: {v}" for k, v in ds.attrs.items()]
+    return "\n".join(lines)

@@ -1,0 +1,134 @@
+"""The perceptual classes: (position, angle) pairs, and their hierarchy as a numpyro model.
+
+A class is the sensor's pose relative to the local edge of the object: an angle class (the
+edge orientation, 5 deg apart) and a position class (1 mm of displacement along the object's
+radius, grouping consecutive recorded steps). Class indices are angle-major,
+``index = angle_class * n_positions + position_class``, so a belief ``[..., n_classes]`` reshapes
+to ``[..., n_angles, n_positions]`` without copying.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+
+__all__ = ["ClassSpace"]
+
+
+class ClassSpace(NamedTuple):
+    """The grid of perceptual classes.
+
+    Attributes:
+        n_angles: number of angle classes, evenly covering 360 deg.
+        n_positions: number of position classes along the explored band.
+        position_step_mm: width of one position class.
+        steps_per_position: recorded displacement steps grouped into one position class.
+        edge_mm: displacement at which the band crosses the object's edge; the band runs from
+            the flat surface (displacement 0) across the edge to air.
+    """
+
+    n_angles: int = 72
+    n_positions: int = 18
+    position_step_mm: float = 1.0
+    steps_per_position: int = 5
+    edge_mm: float = 9.0
+
+    @property
+    def n_classes(self) -> int:
+        return self.n_angles * self.n_positions
+
+    @property
+    def angle_step_deg(self) -> float:
+        return 360.0 / self.n_angles
+
+    @property
+    def displacement_step_mm(self) -> float:
+        """The recorded step between taps along the radius."""
+        return self.position_step_mm / self.steps_per_position
+
+    @property
+    def band_mm(self) -> float:
+        """Length of the explored band along the object's radius."""
+        return self.n_positions * self.position_step_mm
+
+    @property
+    def angles_deg(self) -> np.ndarray:
+        """Angle of each angle class, ``[n_angles]``: 0, 5, ..., 355."""
+        return np.arange(self.n_angles) * self.angle_step_deg
+
+    @property
+    def displacements_mm(self) -> np.ndarray:
+        """Displacement of each recorded step from the start of the band, ``[n_steps]``."""
+        n_steps = self.n_positions * self.steps_per_position
+        return np.round(np.arange(n_steps) * self.displacement_step_mm, 6)
+
+    @property
+    def positions_mm(self) -> np.ndarray:
+        """Centre of each position class, ``[n_positions]``: the mean displacement of its steps."""
+        return self.displacements_mm.reshape(self.n_positions, self.steps_per_position).mean(-1)
+
+    def index(self, position_class, angle_class):
+        """Class index of (position class, angle class); works on arrays."""
+        return angle_class * self.n_positions + position_class
+
+    def position_class(self, index):
+        return index % self.n_positions
+
+    def angle_class(self, index):
+        return index // self.n_positions
+
+    def angle_class_of(self, angle_deg):
+        """Nearest angle class of an edge orientation in degrees (any real value, wrapped)."""
+        return jnp.round(jnp.asarray(angle_deg) / self.angle_step_deg).astype(int) % self.n_angles
+
+    def position_class_of(self, displacement_mm):
+        """Position class holding a displacement from the start of the band, clamped to the band."""
+        k = jnp.floor(jnp.asarray(displacement_mm) / self.position_step_mm).astype(int)
+        return jnp.clip(k, 0, self.n_positions - 1)
+
+    def class_of(self, angle_deg, displacement_mm):
+        """Class index of a pose given in physical units."""
+        return self.index(self.position_class_of(displacement_mm), self.angle_class_of(angle_deg))
+
+    def angle_deg_of(self, index):
+        """Angle in degrees of a class index."""
+        return self.angle_class(index) * self.angle_step_deg
+
+    def position_mm_of(self, index):
+        """Position-class centre in mm of a class index."""
+        return jnp.asarray(self.positions_mm)[self.position_class(index)]
+
+    def _prior_probs(self, angle_probs, position_probs):
+        """``[n_angles]`` and ``[n_angles, n_positions]`` prior tables, uniform where None."""
+        if angle_probs is None:
+            angle_probs = jnp.full(self.n_angles, 1.0 / self.n_angles)
+        if position_probs is None:
+            position_probs = jnp.full(self.n_positions, 1.0 / self.n_positions)
+        shape = (self.n_angles, self.n_positions)
+        return jnp.asarray(angle_probs), jnp.broadcast_to(jnp.asarray(position_probs), shape)
+
+    def hierarchy(self, angle_probs=None, position_probs=None):
+        """The class hierarchy as a numpyro program: ``angle ~ Cat``, ``position | angle ~ Cat``.
+
+        Args:
+            angle_probs: ``[n_angles]`` prior over angle classes; uniform if None.
+            position_probs: ``[n_angles, n_positions]`` prior over positions given each angle,
+                or ``[n_positions]`` shared by all angles; uniform if None.
+
+        Returns:
+            the class index, also recorded as the deterministic site ``"class"``.
+        """
+        angle_probs, position_probs = self._prior_probs(angle_probs, position_probs)
+        angle = numpyro.sample("angle", dist.Categorical(probs=angle_probs))
+        position = numpyro.sample("position", dist.Categorical(probs=position_probs[angle]))
+        return numpyro.deterministic("class", self.index(position, angle))
+
+    def log_prior(self, angle_probs=None, position_probs=None) -> jnp.ndarray:
+        """Log prior over class indices, ``[n_classes]``, of the same hierarchy, in closed form."""
+        angle_probs, position_probs = self._prior_probs(angle_probs, position_probs)
+        joint = jnp.log(angle_probs)[:, None] + jnp.log(position_probs)
+        return joint.reshape(-1)

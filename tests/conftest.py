@@ -1,0 +1,19 @@
+import os
+
+import pytest
+
+from palpate.cli import main
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_cache(tmp_path_factory):
+    """Default datasets are cached in a per-session directory, never in the user's cache."""
+    os.environ["PALPATE_CACHE_DIR"] = str(tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(scope="session")
+def simulated_dir(tmp_path_factory):
+    """``palpate dataset simulate --out DIR``, run once for the whole session."""
+    out = tmp_path_factory.mktemp("simulated")
+    assert main(["dataset", "simulate", "--out", str(out), "--quiet"]) == 0
+    return out

@@ -1,0 +1,105 @@
+import numpy as np
+import pytest
+import xarray as xr
+
+from palpate.io import DatasetError, datasets
+from palpate.models import ClassSpace
+
+SMALL = ClassSpace(n_angles=6, n_positions=6, position_step_mm=3.0, steps_per_position=1)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return datasets.simulate("train", seed=0, classes=SMALL, progress=False)
+
+
+def test_save_load_round_trip(tmp_path, small):
+    path = datasets.save(small, tmp_path / "nested" / "train.nc", SMALL)
+    loaded = datasets.load(path, SMALL)
+    xr.testing.assert_identical(loaded, small)
+    assert loaded["taps"].dtype == np.uint8
+    assert not list(tmp_path.rglob("*.part"))
+
+
+def test_same_seed_same_data_other_seed_or_split_other_data(small):
+    again = datasets.simulate("train", seed=0, classes=SMALL, progress=False)
+    np.testing.assert_array_equal(again["taps"], small["taps"])
+    other_seed = datasets.simulate("train", seed=1, classes=SMALL, progress=False)
+    other_split = datasets.simulate("test", seed=0, classes=SMALL, progress=False)
+    for other in (other_seed, other_split):
+        differing = (other["taps"].values != small["taps"].values).mean()
+        assert differing > 0.3  # the noise differs everywhere, not in a few taps
+
+
+def write(ds, path):
+    ds.to_netcdf(path, engine="h5netcdf")
+    return path
+
+
+@pytest.mark.parametrize(
+    "corrupt, message",
+    [
+        (lambda ds: ds.rename({"taps": "pressure"}), "no variable 'taps'"),
+        (lambda ds: ds.transpose("step", "orientation", "sample", "taxel"), "dims"),
+        (lambda ds: ds.isel(taxel=slice(0, 11)), "'taxel' has size 11, expected 12"),
+        (lambda ds: ds.isel(sample=slice(0, 50)), "'sample' has size 50, expected 100"),
+        (lambda ds: ds.assign(taps=ds.taps.astype("int16")), "dtype int16"),
+        (lambda ds: ds.assign(taps=ds.taps.astype(float).where(ds.taps < 200)), "NaN"),
+        (lambda ds: ds.assign(taps=ds.taps.astype(float) * 2), "expected 0-255"),
+        (lambda ds: ds.drop_vars("displacement_mm"), "missing coordinate 'displacement_mm'"),
+        (lambda ds: ds.drop_vars("orientation_deg"), "missing coordinate 'orientation_deg'"),
+        (lambda ds: ds.assign_coords(orientation_deg=("orientation", -ds.orientation_deg.data)),
+         "'orientation_deg' is not strictly increasing"),
+        (lambda ds: ds.assign_coords(displacement_mm=("step", ds.displacement_mm.values * 2)),
+         "'displacement_mm' runs 0..30 in steps of 6, expected 0..15 in steps of 3"),
+    ],
+)  # fmt: skip
+def test_load_names_the_problem(tmp_path, small, corrupt, message):
+    path = write(corrupt(small), tmp_path / "bad.nc")
+    with pytest.raises(DatasetError, match=message) as error:
+        datasets.load(path, SMALL)
+    assert str(path) in str(error.value)
+
+
+def test_load_reports_every_problem_at_once(tmp_path, small):
+    bad = small.assign(taps=small.taps.astype(float).where(small.taps < 200)).drop_vars("taxel")
+    with pytest.raises(DatasetError) as error:
+        datasets.load(write(bad, tmp_path / "bad.nc"), SMALL)
+    text = str(error.value)
+    assert "dtype float64" in text and "NaN" in text and "missing coordinate 'taxel'" in text
+
+
+def test_load_refuses_a_file_of_the_wrong_class_space(tmp_path, small):
+    with pytest.raises(DatasetError, match="'orientation' has size 6, expected 72"):
+        datasets.load(write(small, tmp_path / "small.nc"))
+
+
+def test_load_missing_or_foreign_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no dataset"):
+        datasets.load(tmp_path / "absent.nc")
+    (tmp_path / "text.nc").write_text("not a dataset")
+    with pytest.raises(DatasetError, match="not a netCDF"):
+        datasets.load(tmp_path / "text.nc")
+
+
+def test_save_refuses_an_invalid_dataset(tmp_path, small):
+    with pytest.raises(DatasetError, match="dataset to save"):
+        datasets.save(small.drop_vars("taxel"), tmp_path / "x.nc", SMALL)
+    assert not list(tmp_path.iterdir())
+
+
+def test_unknown_split_is_refused():
+    with pytest.raises(ValueError, match="split must be one of"):
+        datasets.default("validation")
+
+
+def test_default_is_built_once_and_cached(simulated_dir):
+    train = datasets.default("train", progress=False)
+    cached = list(datasets.cache_dir().glob("train-seed0-*.nc"))
+    assert len(cached) == 1
+    mtime = cached[0].stat().st_mtime_ns
+    np.testing.assert_array_equal(datasets.default("train", progress=False)["taps"], train["taps"])
+    assert cached[0].stat().st_mtime_ns == mtime  # served from the cache, not rebuilt
+    # the CLI's seed-0 collection is the same data as the built-in default
+    cli = datasets.load(simulated_dir / "train.nc")
+    np.testing.assert_array_equal(cli["taps"], train["taps"])

@@ -1,0 +1,34 @@
+import numpy as np
+
+from palpate.cli import main
+from palpate.io import datasets
+
+
+def test_dataset_simulate_writes_train_and_test(simulated_dir):
+    train = datasets.load(simulated_dir / "train.nc")
+    test = datasets.load(simulated_dir / "test.nc")
+    for ds in (train, test):
+        assert dict(ds["taps"].sizes) == {"orientation": 72, "step": 90, "sample": 100,
+                                          "taxel": 12}  # fmt: skip
+        assert ds["taps"].dtype == np.uint8
+    assert (train["taps"].values != test["taps"].values).mean() > 0.3  # two collections
+    assert train.attrs["split"] == "train" and test.attrs["split"] == "test"
+
+
+def test_dataset_info(simulated_dir, capsys):
+    assert main(["dataset", "info", str(simulated_dir / "test.nc")]) == 0
+    out = capsys.readouterr().out
+    assert "orientation=72, step=90, sample=100, taxel=12 (uint8)" in out
+    assert "displacement_mm: 0..17.8" in out
+
+
+def test_dataset_plot(simulated_dir, tmp_path, capsys):
+    out = tmp_path / "fig" / "pressures.png"
+    assert main(["dataset", "plot", str(simulated_dir / "train.nc"), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+
+
+def test_errors_are_reported_not_raised(tmp_path, capsys):
+    assert main(["dataset", "info", str(tmp_path / "absent.nc")]) == 2
+    assert "no dataset" in capsys.readouterr().err
+    assert main(["dataset", "plot", "x.nc", "--out", "y.png", "--orientations", "3"]) == 2
