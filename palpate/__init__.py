@@ -1,6 +1,7 @@
 """palpate: active and adaptive Bayesian tactile perception, as numpyro programs on JAX."""
 
 from palpate.exploration import Circle, EdgePose
+from palpate.inference import decide
 from palpate.io import (
     FingertipParams,
     SimulatedFingertip,
@@ -10,7 +11,13 @@ from palpate.io import (
     collect,
     datasets,
 )
-from palpate.models import ClassSpace
+from palpate.models import (
+    ClassSpace,
+    GaussianLikelihood,
+    HistogramLikelihood,
+    MixtureLikelihood,
+    likelihood_named,
+)
 
 __version__ = "0.1.0"
 
@@ -19,10 +26,15 @@ __all__ = [
     "ClassSpace",
     "EdgePose",
     "FingertipParams",
+    "GaussianLikelihood",
+    "HistogramLikelihood",
+    "MixtureLikelihood",
     "SimulatedFingertip",
     "SimulatedPlatform",
     "Workspace",
     "WorkspaceError",
     "collect",
     "datasets",
+    "decide",
+    "likelihood_named",
 ]

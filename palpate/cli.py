@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from palpate.models import LIKELIHOODS
+
 __all__ = ["main"]
 
 
@@ -38,6 +40,17 @@ def _dataset_plot(args) -> None:
     print(f"wrote {out}")
 
 
+def _likelihood_compare(args) -> None:
+    from palpate.analysis.likelihoods import compare_likelihoods, write_comparison
+    from palpate.io import datasets
+
+    table = compare_likelihoods(datasets.load(args.train), datasets.load(args.test),
+                                args.likelihoods, progress=not args.quiet)  # fmt: skip
+    print(table.to_string(float_format=lambda x: f"{x:.3f}"))
+    for path in write_comparison(table, args.out):
+        print(f"wrote {path}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="palpate", description="Active and adaptive Bayesian tactile perception."
@@ -63,6 +76,22 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--orientations", type=float, nargs="+", default=[0.0, 80.0, 160.0],
                       metavar="DEG", help="orientations to draw (default 0 80 160)")  # fmt: skip
     plot.set_defaults(run=_dataset_plot)
+
+    likelihood = commands.add_parser("likelihood", help="fit and compare likelihoods")
+    actions = likelihood.add_subparsers(dest="action", required=True)
+    compare = actions.add_parser("compare", help="held-out log-likelihood and one-tap errors")
+    compare.add_argument("--train", required=True, help="training dataset (.nc)")
+    compare.add_argument("--test", required=True, help="test dataset (.nc)")
+    compare.add_argument(
+        "--likelihoods",
+        nargs="+",
+        default=list(LIKELIHOODS),
+        metavar="NAME",
+        help=f"likelihoods to compare (default: {' '.join(LIKELIHOODS)})",
+    )
+    compare.add_argument("--out", default=".", help="directory for likelihoods.csv and .json")
+    compare.add_argument("--quiet", action="store_true", help="no progress bar")
+    compare.set_defaults(run=_likelihood_compare)
     return parser
 
 

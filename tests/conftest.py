@@ -17,3 +17,11 @@ def simulated_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("simulated")
     assert main(["dataset", "simulate", "--out", str(out), "--quiet"]) == 0
     return out
+
+
+@pytest.fixture(scope="session")
+def default_pair(_private_cache):
+    """The built-in simulated (train, test) datasets."""
+    from palpate.io import datasets
+
+    return datasets.default("train", progress=False), datasets.default("test", progress=False)

@@ -1,4 +1,5 @@
 import numpy as np
+import pandas as pd
 
 from palpate.cli import main
 from palpate.io import datasets
@@ -32,3 +33,15 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert main(["dataset", "info", str(tmp_path / "absent.nc")]) == 2
     assert "no dataset" in capsys.readouterr().err
     assert main(["dataset", "plot", "x.nc", "--out", "y.png", "--orientations", "3"]) == 2
+
+
+def test_likelihood_compare(simulated_dir, tmp_path, capsys):
+    args = ["likelihood", "compare", "--train", str(simulated_dir / "train.nc"), "--test",
+            str(simulated_dir / "test.nc"), "--likelihoods", "histogram", "gaussian-full",
+            "--out", str(tmp_path), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "histogram" in out and "gaussian-full" in out and "held_out_log_lik" in out
+    table = pd.read_csv(tmp_path / "likelihoods.csv", index_col=0)
+    assert list(table.index) == ["histogram", "gaussian-full"]
+    assert (table["angle_error_deg"] < 90).all() and (table["position_error_mm"] < 9).all()

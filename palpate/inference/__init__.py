@@ -1,1 +1,21 @@
-"""Fast exact filtering in JAX: the engine that makes decisions (to come)."""
+"""Fast exact filtering in JAX: the engine that makes decisions."""
+
+from palpate.inference.filtering import (
+    Decision,
+    angle_marginal,
+    decide,
+    map_estimate,
+    marginals,
+    shift_positions,
+    update,
+)
+
+__all__ = [
+    "Decision",
+    "angle_marginal",
+    "decide",
+    "map_estimate",
+    "marginals",
+    "shift_positions",
+    "update",
+]

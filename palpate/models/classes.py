@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
+from numpyro.ops.indexing import Vindex
 
 __all__ = ["ClassSpace"]
 
@@ -120,12 +121,14 @@ class ClassSpace(NamedTuple):
                 or ``[n_positions]`` shared by all angles; uniform if None.
 
         Returns:
-            the class index, also recorded as the deterministic site ``"class"``.
+            ``(angle_class, position_class)``; the class index is recorded as the deterministic
+            site ``"class"``. Written for enumeration: the indices may be broadcast arrays.
         """
         angle_probs, position_probs = self._prior_probs(angle_probs, position_probs)
         angle = numpyro.sample("angle", dist.Categorical(probs=angle_probs))
-        position = numpyro.sample("position", dist.Categorical(probs=position_probs[angle]))
-        return numpyro.deterministic("class", self.index(position, angle))
+        position = numpyro.sample("position", dist.Categorical(Vindex(position_probs)[angle]))
+        numpyro.deterministic("class", self.index(position, angle))
+        return angle, position
 
     def log_prior(self, angle_probs=None, position_probs=None) -> jnp.ndarray:
         """Log prior over class indices, ``[n_classes]``, of the same hierarchy, in closed form."""

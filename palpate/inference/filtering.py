@@ -1,0 +1,205 @@
+"""Exact recursive Bayesian filtering over the classes (Eq. 1, 5-9), in log space.
+
+Pure jitted functions, batched over any leading dims. A belief is a normalised log-probability
+``[..., n_classes]`` over angle-major class indices (see `palpate.models.ClassSpace`). Working
+in log space, no number of taps underflows.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import logsumexp
+
+from palpate.models.classes import ClassSpace
+
+__all__ = [
+    "Decision",
+    "angle_marginal",
+    "decide",
+    "map_estimate",
+    "marginals",
+    "shift_positions",
+    "update",
+]
+
+
+@jax.jit
+def update(log_belief, log_lik):
+    """One Bayes step (Eq. 1), normalised by the evidence (Eq. 5).
+
+    Args:
+        log_belief: prior ``[..., n_classes]``.
+        log_lik: ``log P(z_t | c)`` ``[..., n_classes]``.
+
+    Returns:
+        the posterior ``[..., n_classes]`` and ``log P(z_t | z_1:t-1)`` ``[...]``.
+    """
+    joint = log_belief + log_lik
+    peak = jnp.max(joint, axis=-1, keepdims=True)
+    log_evidence = peak + jnp.log(jnp.exp(joint - peak).sum(-1, keepdims=True))
+    return joint - log_evidence, log_evidence[..., 0]
+
+
+def _grid(log_belief, classes: ClassSpace):
+    return log_belief.reshape(*log_belief.shape[:-1], classes.n_angles, classes.n_positions)
+
+
+@partial(jax.jit, static_argnames="classes")
+def marginals(log_belief, classes: ClassSpace = ClassSpace()):
+    """Position and angle beliefs (Eq. 6-7): ``[..., n_positions]`` and ``[..., n_angles]``
+    probabilities."""
+    grid = _grid(log_belief, classes)
+    return jnp.exp(logsumexp(grid, axis=-2)), jnp.exp(logsumexp(grid, axis=-1))
+
+
+@partial(jax.jit, static_argnames="classes")
+def angle_marginal(log_belief, classes: ClassSpace = ClassSpace()):
+    """The angle belief (Eq. 7) alone, ``[..., n_angles]``."""
+    return jnp.exp(logsumexp(_grid(log_belief, classes), axis=-1))
+
+
+@partial(jax.jit, static_argnames="classes")
+def map_estimate(log_belief, classes: ClassSpace = ClassSpace()):
+    """MAP angle and position classes of the marginals (Eq. 8-9): two int arrays ``[...]``."""
+    position, angle = marginals(log_belief, classes)
+    return jnp.argmax(angle, axis=-1), jnp.argmax(position, axis=-1)
+
+
+@partial(jax.jit, static_argnames="classes")
+def shift_positions(log_belief, move, classes: ClassSpace = ClassSpace()):
+    """The transition between taps: the sensor moved ``move`` position classes along the edge
+    normal, so each class's position shifts by ``move`` (a deterministic hidden-Markov step).
+
+    Belief shifted past either end of the band piles up in the end class: the band's ends are
+    air and flat surface, whose taps are alike whatever the position, and environments clamp
+    poses to the band.
+
+    Args:
+        log_belief: normalised ``[..., n_classes]``.
+        move: integer moves ``[...]`` (broadcast against the belief's leading dims).
+    """
+    return _shift(log_belief, jnp.exp(log_belief), move, classes)
+
+
+def _shift(log_belief, belief, move, classes: ClassSpace):
+    """`shift_positions` given the belief both as log and as probabilities (the filter has both:
+    the piles at the band's ends are sums of probabilities, so no further exponentials)."""
+    k = classes.n_positions
+    log_grid, grid = _grid(log_belief, classes), _grid(belief, classes)  # [..., angle, position]
+    m = jnp.asarray(move, jnp.int32)[..., None, None]
+    source = jnp.arange(k) - m
+    index = jnp.broadcast_to(jnp.clip(source, 0, k - 1), log_grid.shape)
+    moved = jnp.where((source >= 0) & (source < k), jnp.take_along_axis(log_grid, index, -1),
+                      -jnp.inf)  # fmt: skip
+    position = jnp.arange(k)
+    # masks [..., position, 2] selecting what lands on the first and on the last class
+    m = m[..., 0, :]
+    ends = jnp.stack(jnp.broadcast_arrays(position <= -m, position >= k - 1 - m), -1)
+    piles = jnp.log(jnp.einsum("...ak,...ke->...ae", grid, ends.astype(grid.dtype)))
+    moved = moved.at[..., :1].set(piles[..., :1]).at[..., k - 1 :].set(piles[..., 1:])
+    return moved.reshape(log_belief.shape)
+
+
+class Decision(NamedTuple):
+    """The outcome of decision episodes, each field ``[...]`` (with a leading ``[n_thresholds]``
+    where the threshold was a vector).
+
+    Attributes:
+        taps: taps used, the reaction time (1-based).
+        decided: whether the largest angle marginal exceeded the threshold (False: stopped at
+            ``max_taps``).
+        angle_class, position_class: the MAP estimates (Eq. 8-9) at the last tap.
+        log_posterior: the belief at the last tap, ``[..., n_classes]``.
+    """
+
+    taps: jnp.ndarray
+    decided: jnp.ndarray
+    angle_class: jnp.ndarray
+    position_class: jnp.ndarray
+    log_posterior: jnp.ndarray
+
+
+def decide(log_prior, log_liks, threshold, *, max_taps=None, moves=None,
+           classes: ClassSpace = ClassSpace()) -> Decision:  # fmt: skip
+    """Accumulate evidence tap by tap until the largest angle marginal exceeds ``threshold``.
+
+    Args:
+        log_prior: ``[..., n_classes]``.
+        log_liks: ``[..., n_taps, n_classes]``, the likelihood of each tap in turn.
+        threshold: the belief threshold beta in [0, 1], or a vector ``[n_thresholds]`` of them
+            (one episode per threshold, in one call).
+        max_taps: the cap on taps (default: all of ``log_liks``).
+        moves: integer ``[..., n_taps]``; ``moves[..., t]`` position classes moved just before tap
+            ``t`` (see `shift_positions`). None: the sensor stays put.
+        classes: the class space of the beliefs.
+
+    Returns:
+        a `Decision`.
+    """
+    log_prior, log_liks = jnp.asarray(log_prior), jnp.asarray(log_liks)
+    if log_prior.shape[-1:] != (classes.n_classes,):
+        raise ValueError(
+            f"log_prior must have shape [..., {classes.n_classes}], got {log_prior.shape}"
+        )
+    if log_liks.ndim < 2 or log_liks.shape[-1] != classes.n_classes:
+        raise ValueError(
+            f"log_liks must have shape [..., n_taps, {classes.n_classes}], got {log_liks.shape}"
+        )
+    if bool(jnp.isnan(log_liks).any()) or bool(jnp.isnan(log_prior).any()):
+        raise ValueError("log_prior and log_liks must not hold NaN")
+    n_taps = log_liks.shape[-2]
+    max_taps = n_taps if max_taps is None else int(max_taps)
+    if not 1 <= max_taps <= n_taps:
+        raise ValueError(f"max_taps must be in [1, {n_taps}] (the taps given), got {max_taps}")
+    threshold = np.asarray(threshold, float)
+    if (
+        threshold.ndim > 1
+        or np.isnan(threshold).any()
+        or (threshold < 0).any()
+        or (threshold > 1).any()
+    ):
+        raise ValueError(f"threshold must be a number or vector in [0, 1], got {threshold}")
+    moves = jnp.zeros(log_liks.shape[:-1], jnp.int32) if moves is None else jnp.asarray(moves)
+    if moves.shape != log_liks.shape[:-1]:
+        raise ValueError(f"moves must have shape {log_liks.shape[:-1]}, got {moves.shape}")
+    episode = partial(_decide, max_taps=max_taps, classes=classes)
+    if threshold.ndim == 1:
+        return jax.vmap(episode, in_axes=(None, None, 0, None))(
+            log_prior, log_liks, jnp.asarray(threshold), moves
+        )
+    return episode(log_prior, log_liks, jnp.asarray(threshold), moves)
+
+
+@partial(jax.jit, static_argnames=("max_taps", "classes"))
+def _decide(log_prior, log_liks, threshold, moves, *, max_taps, classes):
+    """`decide` for one threshold; stops as soon as every episode in the batch has decided."""
+    batch = log_liks.shape[:-2]
+
+    def step(state):
+        t, log_belief, belief, done, used = state
+        joint = _shift(log_belief, belief, moves[..., t], classes) + log_liks[..., t, :]
+        # one exponential per class serves the normalisation and the angle marginal
+        peak = jnp.max(joint, axis=-1, keepdims=True)
+        scaled = jnp.exp(joint - peak)
+        total = scaled.sum(-1, keepdims=True)
+        crossed = _grid(scaled, classes).sum(-1).max(-1) > threshold * total[..., 0]
+        keep = done[..., None]
+        log_belief = jnp.where(keep, log_belief, joint - peak - jnp.log(total))
+        belief = jnp.where(keep, belief, scaled / total)
+        used = jnp.where(done, used, t + 1)
+        return t + 1, log_belief, belief, done | crossed, used
+
+    def running(state):
+        t, _, _, done, _ = state
+        return (t < max_taps) & ~jnp.all(done)
+
+    log_prior = jnp.broadcast_to(log_prior, (*batch, classes.n_classes))
+    init = (0, log_prior, jnp.exp(log_prior), jnp.zeros(batch, bool), jnp.zeros(batch, jnp.int32))
+    _, log_belief, _, done, used = jax.lax.while_loop(running, step, init)
+    angle, position = map_estimate(log_belief, classes)
+    return Decision(used, done, angle, position, log_belief)
