@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from palpate.adaptation import STRATEGIES
+from palpate.exploration import OBJECTS, PAPER_THRESHOLDS
 from palpate.models import LIKELIHOODS
 
 __all__ = ["main"]
@@ -51,11 +53,90 @@ def _likelihood_compare(args) -> None:
         print(f"wrote {path}")
 
 
+def _reproduce(args) -> None:
+    import jax
+    import numpy as np
+
+    from palpate.analysis.figures import plot_errors, plot_paths
+    from palpate.exploration import (
+        DatasetEnvironment,
+        SimulatedEnvironment,
+        object_named,
+        run_experiment,
+    )
+    from palpate.io import datasets
+    from palpate.models import likelihood_named
+
+    likelihood, contour = likelihood_named(args.likelihood), object_named(args.object)
+    out = Path(args.out)
+    start = time.perf_counter()
+    train = datasets.default("train", progress=not args.quiet)
+    environment = (DatasetEnvironment(datasets.default("test", progress=not args.quiet))
+                   if args.environment == "dataset" else SimulatedEnvironment())  # fmt: skip
+    params = likelihood.fit(train)
+    results = run_experiment(
+        likelihood, params, environment, strategies=args.strategies, thresholds=args.thresholds,
+        n_runs=args.runs, n_decisions=args.decisions, key=jax.random.PRNGKey(args.seed),
+        contour=contour, progress=not args.quiet,
+    )  # fmt: skip
+    results.attrs.update(seed=args.seed, object=args.object)
+    out.mkdir(parents=True, exist_ok=True)
+    compressed = {name: {"zlib": True, "complevel": 4} for name in results.data_vars}
+    results.to_netcdf(out / "results.nc", engine="h5netcdf", encoding=compressed)
+    summary = results[["angle_error_deg", "position_error_mm", "taps"]].mean(("run", "decision"))
+    summary.to_dataframe().to_csv(out / "summary.csv")
+    plot_errors(results).savefig(out / "fig5_errors.png", dpi=120)
+    plot_paths(results, contour).savefig(out / "fig6_paths.png", dpi=120)
+    picked = [results.threshold.values[np.argmin(np.abs(results.threshold.values - t))]
+              for t in (0.0, 0.5, 0.99)]  # fmt: skip
+    print(summary.sel(threshold=picked).to_dataframe().round(2).to_string())
+    print(f"wrote {out / 'results.nc'}, summary.csv, fig5_errors.png, fig6_paths.png "
+          f"({time.perf_counter() - start:.0f} s)")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="palpate", description="Active and adaptive Bayesian tactile perception."
     )
     commands = parser.add_subparsers(dest="command", required=True)
+
+    reproduce = commands.add_parser(
+        "reproduce", help="the paper's contour-following experiment on the simulated dataset"
+    )
+    reproduce.add_argument("--runs", type=int, default=100, help="runs per threshold (100)")
+    reproduce.add_argument("--decisions", type=int, default=72, help="decisions per run (72)")
+    reproduce.add_argument(
+        "--thresholds",
+        type=float,
+        nargs="+",
+        default=list(PAPER_THRESHOLDS),
+        metavar="BETA",
+        help="belief thresholds (0, 0.05, ..., 0.95, 0.99)",
+    )
+    reproduce.add_argument(
+        "--likelihood",
+        default="gaussian-full",
+        choices=sorted(LIKELIHOODS),
+        help="likelihood (gaussian-full; see docs/method.md for why)",
+    )
+    reproduce.add_argument(
+        "--strategies",
+        nargs="+",
+        default=["active"],
+        metavar="NAME",
+        help=f"strategies (active; known: {', '.join(STRATEGIES)})",
+    )
+    reproduce.add_argument("--object", default="circle", choices=sorted(OBJECTS))
+    reproduce.add_argument(
+        "--environment",
+        default="dataset",
+        choices=["dataset", "simulated"],
+        help="recorded test taps (the paper's offline mode) or fresh ones",
+    )
+    reproduce.add_argument("--out", default="reports/latest", help="output directory")
+    reproduce.add_argument("--seed", type=int, default=0, help="seed of the runs (0)")
+    reproduce.add_argument("--quiet", action="store_true", help="no progress bars")
+    reproduce.set_defaults(run=_reproduce)
 
     dataset = commands.add_parser("dataset", help="simulate, inspect and plot tap datasets")
     actions = dataset.add_subparsers(dest="action", required=True)

@@ -1,5 +1,6 @@
 import numpy as np
 import pandas as pd
+import xarray as xr
 
 from palpate.cli import main
 from palpate.io import datasets
@@ -45,3 +46,23 @@ def test_likelihood_compare(simulated_dir, tmp_path, capsys):
     table = pd.read_csv(tmp_path / "likelihoods.csv", index_col=0)
     assert list(table.index) == ["histogram", "gaussian-full"]
     assert (table["angle_error_deg"] < 90).all() and (table["position_error_mm"] < 9).all()
+
+
+def test_reproduce_writes_results_and_figures(default_pair, tmp_path, capsys):
+    out = tmp_path / "report"
+    args = ["reproduce", "--runs", "2", "--decisions", "5", "--thresholds", "0", "0.5", "0.99",
+            "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
+    assert dict(results.taps.sizes) == {"strategy": 1, "threshold": 3, "run": 2, "decision": 5}
+    for name in ("angle_error_deg", "position_error_mm", "taps"):
+        assert name in results
+    assert list(results.threshold.values) == [0.0, 0.5, 0.99]
+    for figure in ("fig5_errors.png", "fig6_paths.png"):
+        assert (out / figure).read_bytes()[:4] == b"\x89PNG"
+    assert "angle_error_deg" in capsys.readouterr().out
+
+
+def test_reproduce_refuses_bad_thresholds(default_pair, capsys):
+    assert main(["reproduce", "--thresholds", "1.5", "--quiet", "--runs", "1"]) == 2
+    assert "thresholds must be" in capsys.readouterr().err

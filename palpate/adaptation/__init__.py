@@ -1,1 +1,6 @@
-"""Forward model, PIG learning of the angle shift, confidence and strategies (to come)."""
+"""Perception strategies: active perception now; the forward model, PIG learning, confidence and
+the weighted prior and posterior strategies plug in through `Strategy`."""
+
+from palpate.adaptation.strategies import STRATEGIES, Active, Strategy, strategy_named
+
+__all__ = ["STRATEGIES", "Active", "Strategy", "strategy_named"]

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-__all__ = ["plot_taxel_pressures", "tap_pressure"]
+__all__ = ["plot_errors", "plot_paths", "plot_taxel_pressures", "tap_pressure"]
 
 
 def tap_pressure(taps: xr.DataArray, n_rest: int = 5) -> xr.DataArray:
@@ -50,4 +50,61 @@ def plot_taxel_pressures(ds: xr.Dataset, orientations_deg=(0.0, 80.0, 160.0)) ->
         ax.axvline(ds.attrs.get("edge_mm", np.nan), color="w", lw=0.8, ls="--")
     axes[-1, 0].set_xlabel("displacement along the radius (mm): flat surface -> edge -> air")
     fig.colorbar(image, ax=axes[:, 0], label="normalised pressure")
+    return fig
+
+
+def _curves(results: xr.Dataset):
+    """Per strategy and threshold: mean errors and mean reaction time."""
+    return results[["angle_error_deg", "position_error_mm", "taps"]].mean(("run", "decision"))
+
+
+_ERROR_ROWS = (
+    ("angle_error_deg", "angle error (deg)"),
+    ("position_error_mm", "position error (mm)"),
+)
+
+
+def plot_errors(results: xr.Dataset) -> plt.Figure:
+    """The paper's Figure 5: angle and position errors against the belief threshold and
+    against the reaction time (mean taps per decision), one curve per strategy."""
+    curves = _curves(results)
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5), constrained_layout=True)
+    for strategy in curves.strategy.values:
+        c = curves.sel(strategy=strategy)
+        for row, (name, label) in enumerate(_ERROR_ROWS):
+            axes[row, 0].plot(c.threshold, c[name], "o-", ms=3, label=strategy)
+            axes[row, 1].plot(c.taps, c[name], "o-", ms=3, label=strategy)
+            axes[row, 0].set_ylabel(label)
+    axes[1, 0].set_xlabel("belief threshold")
+    axes[1, 1].set_xlabel("reaction time (mean taps per decision)")
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend()
+    fig.suptitle("Errors against threshold and reaction time (mean over runs and decisions)")
+    return fig
+
+
+def plot_paths(results: xr.Dataset, contour, thresholds=(0.0, 0.5, 0.99), n_runs: int = 3,
+               strategy: str | None = None) -> plt.Figure:  # fmt: skip
+    """The paper's Figure 6: the sensor's path around the object at a few thresholds."""
+    strategy = results.strategy.values[0] if strategy is None else strategy
+    available = results.threshold.values
+    chosen = [available[np.argmin(np.abs(available - t))] for t in thresholds]
+    outline = np.array([[float(v) for v in contour.boundary(f)]
+                        for f in np.linspace(0, 1, 181)])  # fmt: skip
+    fig, axes = plt.subplots(1, len(chosen), figsize=(4.2 * len(chosen), 4.4),
+                             constrained_layout=True, squeeze=False)  # fmt: skip
+    for ax, threshold in zip(axes[0], chosen, strict=True):
+        ax.fill(outline[:, 0], outline[:, 1], color="0.85", label="object")
+        sel = results.sel(strategy=strategy, threshold=threshold)
+        for run in range(min(n_runs, sel.sizes["run"])):
+            path = sel.isel(run=run)
+            ax.plot(path.x_mm, path.y_mm, ".-", ms=2, lw=0.8)
+        errors = sel[["angle_error_deg", "taps"]].mean()
+        ax.set_title(f"beta = {threshold:g}: {float(errors.angle_error_deg):.1f} deg, "
+                     f"{float(errors.taps):.1f} taps", fontsize=9)  # fmt: skip
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)")
+    axes[0, 0].set_ylabel("y (mm)")
+    fig.suptitle(f"Contour following ({strategy}): {n_runs} runs per threshold")
     return fig

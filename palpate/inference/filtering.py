@@ -21,6 +21,7 @@ __all__ = [
     "Decision",
     "angle_marginal",
     "decide",
+    "filter_step",
     "map_estimate",
     "marginals",
     "shift_positions",
@@ -105,6 +106,25 @@ def _shift(log_belief, belief, move, classes: ClassSpace):
     return moved.reshape(log_belief.shape)
 
 
+def filter_step(log_belief, belief, move, log_lik, classes: ClassSpace):
+    """One tap of the filter, fused: shift by ``move``, update with ``log_lik``, marginals.
+
+    Takes and returns the belief both as log and as probabilities, so one exponential per class
+    serves the normalisation, both marginals and the next shift.
+
+    Returns:
+        ``(log_posterior, posterior, position_marginal [..., n_positions],
+        angle_marginal [..., n_angles])``.
+    """
+    joint = _shift(log_belief, belief, move, classes) + log_lik
+    peak = jnp.max(joint, axis=-1, keepdims=True)
+    scaled = jnp.exp(joint - peak)
+    total = scaled.sum(-1, keepdims=True)
+    posterior = scaled / total
+    grid = _grid(posterior, classes)
+    return joint - peak - jnp.log(total), posterior, grid.sum(-2), grid.sum(-1)
+
+
 class Decision(NamedTuple):
     """The outcome of decision episodes, each field ``[...]`` (with a leading ``[n_thresholds]``
     where the threshold was a vector).
@@ -182,15 +202,12 @@ def _decide(log_prior, log_liks, threshold, moves, *, max_taps, classes):
 
     def step(state):
         t, log_belief, belief, done, used = state
-        joint = _shift(log_belief, belief, moves[..., t], classes) + log_liks[..., t, :]
-        # one exponential per class serves the normalisation and the angle marginal
-        peak = jnp.max(joint, axis=-1, keepdims=True)
-        scaled = jnp.exp(joint - peak)
-        total = scaled.sum(-1, keepdims=True)
-        crossed = _grid(scaled, classes).sum(-1).max(-1) > threshold * total[..., 0]
+        log_post, post, _, angle = filter_step(log_belief, belief, moves[..., t],
+                                               log_liks[..., t, :], classes)  # fmt: skip
+        crossed = angle.max(-1) > threshold
         keep = done[..., None]
-        log_belief = jnp.where(keep, log_belief, joint - peak - jnp.log(total))
-        belief = jnp.where(keep, belief, scaled / total)
+        log_belief = jnp.where(keep, log_belief, log_post)
+        belief = jnp.where(keep, belief, post)
         used = jnp.where(done, used, t + 1)
         return t + 1, log_belief, belief, done | crossed, used
 

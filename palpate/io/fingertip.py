@@ -49,7 +49,8 @@ class FingertipParams(NamedTuple):
     Tap:
         depth_mm: nominal press depth beyond first contact at the centre.
         depth_sd_mm: per-tap variation of the depth (the z tapper is not exact).
-        placement_sd_mm: per-tap placement error along the edge normal.
+        placement_sd_mm: per-tap placement error along the edge normal (the XY robot's
+            accuracy is about 20 um).
         rate_hz, n_samples: 50 Hz, 100 samples: a 2 s tap.
         rest_s, press_s, hold_s: time at rest before contact, ramp down, hold; the release
             ramp takes press_s again and the tap ends at rest.
@@ -69,8 +70,8 @@ class FingertipParams(NamedTuple):
     foam_spread_mm: float = 0.8
     quadrature_mm: float = 0.5
     depth_mm: float = 1.5
-    depth_sd_mm: float = 0.05
-    placement_sd_mm: float = 0.05
+    depth_sd_mm: float = 0.02
+    placement_sd_mm: float = 0.02
     rate_hz: float = 50.0
     n_samples: int = 100
     rest_s: float = 0.2

@@ -39,8 +39,8 @@ def test_collects_every_orientation_and_step_in_order():
     for i, angle in enumerate(ds.orientation_deg.values):
         for j, d in enumerate(ds.displacement_mm.values):
             pose = stimulus.edge_pose(float(ds.x_mm[i, j]), float(ds.y_mm[i, j]))
-            assert abs(pose.offset_mm - (d - SMALL.edge_mm)) < 1e-9
-            assert abs((pose.angle_deg - angle + 180) % 360 - 180) < 1e-9
+            assert abs(pose.offset_mm - (d - SMALL.edge_mm)) < 1e-4  # float32 geometry
+            assert abs((pose.angle_deg - angle + 180) % 360 - 180) < 1e-4
     # first step pressed on the object, last step in air
     hold = ds["taps"].isel(sample=slice(30, 70)).mean("sample")
     assert float((hold.isel(step=-1) - hold.isel(step=0)).max()) > 100

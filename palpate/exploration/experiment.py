@@ -1,0 +1,137 @@
+"""Monte Carlo experiments: many runs of contour following, over thresholds and strategies."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+from tqdm.auto import tqdm
+
+from palpate.adaptation.strategies import strategy_named
+from palpate.exploration.contour import follow_contour
+from palpate.exploration.objects import Circle
+from palpate.models.classes import ClassSpace
+
+__all__ = ["PAPER_THRESHOLDS", "run_experiment"]
+
+PAPER_THRESHOLDS = tuple(np.round(np.r_[np.arange(0.0, 0.951, 0.05), 0.99], 2))
+
+
+def run_experiment(
+    likelihood,
+    params,
+    environment,
+    *,
+    strategies=("active",),
+    thresholds=PAPER_THRESHOLDS,
+    n_runs: int = 100,
+    n_decisions: int = 72,
+    key=None,
+    contour=Circle(),
+    max_taps: int = 50,
+    step_mm: float | None = None,
+    u_fix: int | None = None,
+    runs_per_batch: int = 50,
+    progress: bool = True,
+) -> xr.Dataset:
+    """Contour following with every strategy at every threshold, ``n_runs`` runs each.
+
+    Runs and thresholds are vmapped, decisions scanned; runs go in batches of
+    ``runs_per_batch`` (memory, and the progress bar). Run ``i`` always uses the ``i``-th key of
+    ``split(key, n_runs)``, so the batching never changes the numbers.
+
+    Args:
+        likelihood, params: the likelihood and its fitted parameters.
+        environment: a `palpate.exploration.Environment`.
+        strategies: names or `Strategy` objects.
+        thresholds: belief thresholds in [0, 1].
+        key: PRNG key (default ``PRNGKey(0)``).
+        contour: the object followed.
+        max_taps: the cap on taps in a decision.
+        step_mm: the step along the tangent after a decision (default: the contour's perimeter
+            over the number of angle classes, one angle class of a circle).
+        u_fix: the position class active perception seeks (default: the one holding the edge).
+
+    Returns:
+        dims ``(strategy, threshold, run, decision)``: ``angle_error_deg``,
+        ``position_error_mm``, ``taps``, ``decided``, the perceived and true angles and
+        positions, and the path ``x_mm``, ``y_mm``.
+    """
+    classes: ClassSpace = environment.classes
+    thresholds = np.asarray(thresholds, float)
+    if (
+        thresholds.ndim != 1
+        or thresholds.size == 0
+        or np.isnan(thresholds).any()
+        or ((thresholds < 0) | (thresholds > 1)).any()
+    ):
+        raise ValueError(f"thresholds must be a non-empty vector in [0, 1], got {thresholds}")
+    if n_runs < 1 or n_decisions < 1 or max_taps < 1:
+        raise ValueError(
+            f"n_runs, n_decisions and max_taps must be >= 1, got {n_runs}, {n_decisions}, "
+            f"{max_taps}"
+        )
+    strategies = [strategy_named(s) if isinstance(s, str) else s for s in strategies]
+    likelihood.check_classes(params, classes)
+    key = jax.random.PRNGKey(0) if key is None else key
+    step_mm = contour.perimeter_mm / classes.n_angles if step_mm is None else step_mm
+    u_fix = int(classes.position_class_of(classes.edge_mm)) if u_fix is None else u_fix
+    observe = environment.observer(likelihood, params)
+    keys = jax.random.split(key, n_runs)
+
+    records = []
+    with tqdm(total=len(strategies) * n_runs, desc="runs", unit="run",
+              disable=not progress) as bar:  # fmt: skip
+        for strategy in strategies:
+            run = partial(follow_contour, observe=observe, strategy=strategy, contour=contour,
+                          classes=classes, n_decisions=n_decisions, max_taps=max_taps,
+                          step_mm=step_mm, u_fix=u_fix)  # fmt: skip
+            batched = jax.jit(jax.vmap(jax.vmap(run, in_axes=(0, None)), in_axes=(None, 0)))
+            parts = []
+            for lo in range(0, n_runs, runs_per_batch):
+                chunk = keys[lo : lo + runs_per_batch]
+                parts.append(jax.tree.map(np.asarray, batched(chunk, jnp.asarray(thresholds))))
+                bar.update(len(chunk))
+            records.append(jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts))
+    record = jax.tree.map(lambda *xs: np.stack(xs), *records)  # [strategy, threshold, run, dec]
+    return _to_dataset(record, strategies, thresholds, classes, likelihood, contour, environment)
+
+
+def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environment):
+    from palpate.analysis.likelihoods import class_errors
+
+    angle_error, position_error = class_errors(r.angle_class, r.position_class,
+                                               r.true_angle_class, r.true_position_class,
+                                               classes)  # fmt: skip
+    dims = ("strategy", "threshold", "run", "decision")
+    positions = np.asarray(classes.positions_mm)
+    variables = {
+        "angle_error_deg": angle_error,
+        "position_error_mm": position_error,
+        "taps": r.taps,
+        "decided": r.decided,
+        "angle_deg": r.angle_class * classes.angle_step_deg,
+        "true_angle_deg": r.true_angle_deg,
+        "position_mm": positions[r.position_class],
+        "true_position_mm": positions[r.true_position_class],
+        "true_offset_mm": r.true_offset_mm,
+        "x_mm": r.x_mm,
+        "y_mm": r.y_mm,
+    }
+    return xr.Dataset(
+        {name: (dims, np.asarray(value)) for name, value in variables.items()},
+        coords={
+            "strategy": [s.name for s in strategies],
+            "threshold": thresholds,
+            "run": np.arange(r.taps.shape[2]),
+            "decision": np.arange(r.taps.shape[3]),
+        },
+        attrs={
+            "likelihood": repr(likelihood),
+            "contour": repr(contour),
+            "environment": type(environment).__name__,
+        },
+    )

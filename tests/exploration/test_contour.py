@@ -1,0 +1,113 @@
+from functools import partial
+
+import jax
+import numpy as np
+import pytest
+
+from palpate.adaptation import Active
+from palpate.exploration import Circle, DatasetEnvironment, follow_contour, run_experiment
+from palpate.exploration.contour import start_position
+from palpate.models import ClassSpace, GaussianLikelihood
+
+SPACE = ClassSpace()
+CIRCLE = Circle()
+
+
+def oracle(key, angle_deg, offset_mm):
+    """Log-likelihoods 3 nats higher at the pose's true class: evidence that accumulates slowly,
+    always pointing at the truth."""
+    true = SPACE.class_of(angle_deg, offset_mm + SPACE.edge_mm)
+    return 3.0 * jax.nn.one_hot(true, SPACE.n_classes)
+
+
+def run(key, threshold, observe=oracle, **kwargs):
+    settings = dict(observe=observe, strategy=Active(), contour=CIRCLE, classes=SPACE,
+                    n_decisions=1, max_taps=2, step_mm=3.5, u_fix=9)  # fmt: skip
+    settings.update(kwargs)
+    return jax.jit(partial(follow_contour, **settings))(key, threshold)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_repositioning_moves_by_u_fix_minus_u_hat_along_the_normal(seed):
+    key = jax.random.PRNGKey(seed)
+    start = start_position(jax.random.split(key)[0], CIRCLE, SPACE)
+    first = CIRCLE.edge_pose(*start)
+    record = run(key, 1.0)  # never decides: tap, move, tap
+    moved = 9 - int(SPACE.position_class_of(first.offset_mm + SPACE.edge_mm))
+    # along the estimated normal: the oracle's MAP angle is the pose's angle class
+    normal = np.deg2rad(int(SPACE.angle_class_of(first.angle_deg)) * 5.0)
+    unit = np.array([np.cos(normal), np.sin(normal)])
+    second = CIRCLE.edge_pose(*(np.asarray(start) + moved * unit))
+    assert int(record.taps[0]) == 2 and not bool(record.decided[0])
+    assert float(record.true_offset_mm[0]) == pytest.approx(float(second.offset_mm), abs=1e-3)
+    assert abs(float(second.offset_mm) - float(first.offset_mm) - moved) < 0.02
+    assert int(record.true_position_class[0]) == 9  # the edge is under the sensor's centre
+    assert float(record.true_angle_deg[0]) == pytest.approx(float(second.angle_deg), abs=1e-3)
+
+
+def test_a_decision_steps_along_the_perceived_tangent():
+    record = run(jax.random.PRNGKey(2), 0.0, n_decisions=3, max_taps=1)
+    xy = np.stack([record.x_mm, record.y_mm], -1)
+    steps = np.linalg.norm(np.diff(xy, axis=0), axis=-1)
+    np.testing.assert_allclose(steps, 3.5, atol=1e-4)
+    # the step is perpendicular to the perceived normal, counter-clockwise round the circle
+    normal = np.deg2rad(np.asarray(record.angle_class[0]) * 5.0)
+    direction = (xy[1] - xy[0]) / 3.5
+    assert abs(direction @ [np.cos(normal), np.sin(normal)]) < 1e-5
+    assert np.cos(normal) * direction[1] - np.sin(normal) * direction[0] > 0
+
+
+@pytest.fixture(scope="module")
+def fitted(default_pair):
+    likelihood = GaussianLikelihood(covariance="full")
+    return likelihood, likelihood.fit(default_pair[0]), DatasetEnvironment(default_pair[1])
+
+
+def test_experiment_equals_a_plain_loop_over_runs(fitted):
+    likelihood, params, environment = fitted
+    key = jax.random.PRNGKey(11)
+    thresholds = [0.3, 0.9]
+    results = run_experiment(likelihood, params, environment, thresholds=thresholds, n_runs=3,
+                             n_decisions=4, key=key, runs_per_batch=2, progress=False)  # fmt: skip
+    observe = environment.observer(likelihood, params)
+    for i, run_key in enumerate(jax.random.split(key, 3)):
+        for j, threshold in enumerate(thresholds):
+            record = run(run_key, threshold, observe=observe, n_decisions=4, max_taps=50,
+                         step_mm=CIRCLE.perimeter_mm / 72)  # fmt: skip
+            got = results.isel(strategy=0, threshold=j, run=i)
+            np.testing.assert_array_equal(got.taps, record.taps)
+            np.testing.assert_array_equal(got.angle_deg, np.asarray(record.angle_class) * 5.0)
+            np.testing.assert_allclose(got.x_mm, record.x_mm, rtol=1e-6)
+
+
+def test_the_paper_experiment_on_the_default_data(fitted):
+    """Section 4.1 in small: errors fall and reaction times rise with the threshold."""
+    likelihood, params, environment = fitted
+    results = run_experiment(likelihood, params, environment, thresholds=[0.0, 0.5, 0.99],
+                             n_runs=12, n_decisions=24, progress=False)  # fmt: skip
+    mean = results.mean(("run", "decision")).isel(strategy=0)
+    angle, position, taps = (mean[v].values for v in ("angle_error_deg", "position_error_mm",
+                                                       "taps"))  # fmt: skip
+    assert np.all(results.taps.sel(threshold=0.0) == 1)
+    assert angle[0] > angle[1] >= angle[2] and position[0] > position[2]
+    assert taps[0] < taps[1] < taps[2]
+    assert angle[2] < 10 and position[2] < 0.5 and 3 <= taps[2] <= 15
+    offset = np.abs(results.true_offset_mm.isel(strategy=0))
+    assert float(offset.sel(threshold=0.99).median()) < 1.5  # on the edge all the way round
+    # beta = 0 loses the contour: far more decisions with the edge out of the taxels' reach
+    lost = (offset > 4.5).mean(("run", "decision"))
+    assert float(lost.sel(threshold=0.0)) > 0.1 > float(lost.sel(threshold=0.99))
+    assert float(offset.sel(threshold=0.0).mean()) > 2.5 * float(offset.sel(threshold=0.99).mean())
+
+
+def test_bad_experiment_input_is_refused(fitted):
+    likelihood, params, environment = fitted
+    with pytest.raises(ValueError, match="thresholds must be a non-empty vector in"):
+        run_experiment(likelihood, params, environment, thresholds=[0.5, 1.2], progress=False)
+    with pytest.raises(ValueError, match="unknown strategy 'lazy'"):
+        run_experiment(likelihood, params, environment, strategies=["lazy"], progress=False)
+    with pytest.raises(ValueError, match="n_runs"):
+        run_experiment(likelihood, params, environment, n_runs=0, progress=False)
+    wrong = params._replace(loc=params.loc[:36], scale_tril=params.scale_tril[:36])
+    with pytest.raises(ValueError, match="fitted for 36 x 18"):
+        run_experiment(likelihood, wrong, environment, progress=False)
