@@ -57,6 +57,7 @@ def _reproduce(args) -> None:
     import jax
     import numpy as np
 
+    from palpate.adaptation import strategy_named
     from palpate.analysis.figures import plot_errors, plot_paths
     from palpate.exploration import (
         DatasetEnvironment,
@@ -64,10 +65,14 @@ def _reproduce(args) -> None:
         object_named,
         run_experiment,
     )
+    from palpate.exploration.experiment import check_thresholds
     from palpate.io import datasets
     from palpate.models import likelihood_named
 
+    # every argument is checked before any work
     likelihood, contour = likelihood_named(args.likelihood), object_named(args.object)
+    strategies = [strategy_named(name) for name in args.strategies]
+    thresholds = check_thresholds(args.thresholds)
     out = Path(args.out)
     start = time.perf_counter()
     train = datasets.default("train", progress=not args.quiet)
@@ -75,7 +80,7 @@ def _reproduce(args) -> None:
                    if args.environment == "dataset" else SimulatedEnvironment())  # fmt: skip
     params = likelihood.fit(train)
     results = run_experiment(
-        likelihood, params, environment, strategies=args.strategies, thresholds=args.thresholds,
+        likelihood, params, environment, strategies=strategies, thresholds=thresholds,
         n_runs=args.runs, n_decisions=args.decisions, key=jax.random.PRNGKey(args.seed),
         contour=contour, progress=not args.quiet,
     )  # fmt: skip

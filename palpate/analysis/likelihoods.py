@@ -16,16 +16,7 @@ from palpate.inference import map_estimate, update
 from palpate.models import LIKELIHOODS, ClassSpace, likelihood_named
 from palpate.models.data import N_SAMPLES, N_TAXELS, validate
 
-__all__ = ["class_errors", "compare_likelihoods", "write_comparison"]
-
-
-def class_errors(angle_hat, position_hat, angle_true, position_true, classes: ClassSpace):
-    """Absolute errors between estimated and true classes: angle in deg (the shorter way round
-    the circle) and position in mm, each ``[...]``."""
-    d = np.abs(np.asarray(angle_hat) - np.asarray(angle_true)) % classes.n_angles
-    angle_deg = np.minimum(d, classes.n_angles - d) * classes.angle_step_deg
-    position_mm = np.abs(np.asarray(position_hat) - np.asarray(position_true))
-    return angle_deg, position_mm * classes.position_step_mm
+__all__ = ["compare_likelihoods", "write_comparison"]
 
 
 def compare_likelihoods(
@@ -72,9 +63,9 @@ def compare_likelihoods(
             angle_hat.append(np.asarray(a))
             position_hat.append(np.asarray(p))
         per_value = np.concatenate(held_out) / (N_SAMPLES * N_TAXELS * likelihood.scale)
-        angle_deg, position_mm = class_errors(np.concatenate(angle_hat),
-                                              np.concatenate(position_hat), angle_true,
-                                              position_true, classes)  # fmt: skip
+        angle_deg, position_mm = classes.class_errors(np.concatenate(angle_hat),
+                                                      np.concatenate(position_hat), angle_true,
+                                                      position_true)  # fmt: skip
         rows.append({
             "likelihood": getattr(likelihood, "name", type(likelihood).__name__),
             "fit_s": fit_s,

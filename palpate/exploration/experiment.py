@@ -15,9 +15,22 @@ from palpate.exploration.contour import follow_contour
 from palpate.exploration.objects import Circle
 from palpate.models.classes import ClassSpace
 
-__all__ = ["PAPER_THRESHOLDS", "run_experiment"]
+__all__ = ["PAPER_THRESHOLDS", "check_thresholds", "run_experiment"]
 
 PAPER_THRESHOLDS = tuple(np.round(np.r_[np.arange(0.0, 0.951, 0.05), 0.99], 2))
+
+
+def check_thresholds(thresholds) -> np.ndarray:
+    """Belief thresholds as a vector; ValueError unless it is a non-empty vector in [0, 1]."""
+    thresholds = np.asarray(thresholds, float)
+    if (
+        thresholds.ndim != 1
+        or thresholds.size == 0
+        or np.isnan(thresholds).any()
+        or ((thresholds < 0) | (thresholds > 1)).any()
+    ):
+        raise ValueError(f"thresholds must be a non-empty vector in [0, 1], got {thresholds}")
+    return thresholds
 
 
 def run_experiment(
@@ -61,14 +74,7 @@ def run_experiment(
         positions, and the path ``x_mm``, ``y_mm``.
     """
     classes: ClassSpace = environment.classes
-    thresholds = np.asarray(thresholds, float)
-    if (
-        thresholds.ndim != 1
-        or thresholds.size == 0
-        or np.isnan(thresholds).any()
-        or ((thresholds < 0) | (thresholds > 1)).any()
-    ):
-        raise ValueError(f"thresholds must be a non-empty vector in [0, 1], got {thresholds}")
+    thresholds = check_thresholds(thresholds)
     if n_runs < 1 or n_decisions < 1 or max_taps < 1:
         raise ValueError(
             f"n_runs, n_decisions and max_taps must be >= 1, got {n_runs}, {n_decisions}, "
@@ -101,11 +107,9 @@ def run_experiment(
 
 
 def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environment):
-    from palpate.analysis.likelihoods import class_errors
-
-    angle_error, position_error = class_errors(r.angle_class, r.position_class,
-                                               r.true_angle_class, r.true_position_class,
-                                               classes)  # fmt: skip
+    angle_error, position_error = classes.class_errors(
+        r.angle_class, r.position_class, r.true_angle_class, r.true_position_class
+    )
     dims = ("strategy", "threshold", "run", "decision")
     positions = np.asarray(classes.positions_mm)
     variables = {

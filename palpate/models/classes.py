@@ -103,6 +103,14 @@ class ClassSpace(NamedTuple):
         """Position-class centre in mm of a class index."""
         return jnp.asarray(self.positions_mm)[self.position_class(index)]
 
+    def class_errors(self, angle_hat, position_hat, angle_true, position_true):
+        """Absolute errors between estimated and true classes, as the paper measures them: the
+        angle in deg (the shorter way round the circle), the position in mm. Arrays ``[...]``."""
+        d = np.abs(np.asarray(angle_hat) - np.asarray(angle_true)) % self.n_angles
+        angle_deg = np.minimum(d, self.n_angles - d) * self.angle_step_deg
+        position_mm = np.abs(np.asarray(position_hat) - np.asarray(position_true))
+        return angle_deg, position_mm * self.position_step_mm
+
     def _prior_probs(self, angle_probs, position_probs):
         """``[n_angles]`` and ``[n_angles, n_positions]`` prior tables, uniform where None."""
         if angle_probs is None:

@@ -33,9 +33,11 @@ REDUCTIONS = ("mean", "sum")
 
 
 class Likelihood(Protocol):
-    """What palpate needs of a likelihood; swapping one anywhere is one argument."""
+    """What palpate needs of a likelihood; swapping one anywhere is one argument.
+    `TapLikelihood` implements all but `fit`, `log_likelihood` and the emission."""
 
     name: str
+    scale: float  # the weight of each sample's log-likelihood (1/1200 for Eq. 4's mean)
 
     def fit(self, train: xr.Dataset, classes: ClassSpace) -> Any:
         """Fit to a training dataset; returns the parameters, a pytree."""
@@ -47,6 +49,14 @@ class Likelihood(Protocol):
 
     def model(self, params, taps=None, *, classes: ClassSpace, moves=None, n_taps: int = 1):
         """The numpyro program that draws a class and observes taps given it."""
+        ...
+
+    def check_classes(self, params, classes: ClassSpace) -> None:
+        """Raise ValueError unless ``params`` were fitted for ``classes``."""
+        ...
+
+    def log_density_offset(self, params) -> float:
+        """Constant that makes `log_likelihood` a log-density per count (see TapLikelihood)."""
         ...
 
 

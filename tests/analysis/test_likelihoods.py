@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from palpate.analysis.likelihoods import class_errors, compare_likelihoods, write_comparison
+from palpate.analysis.likelihoods import compare_likelihoods, write_comparison
 from palpate.io import datasets
 from palpate.models import ClassSpace, GaussianLikelihood, HistogramLikelihood
 
@@ -18,8 +18,8 @@ def small_pair():
 
 
 def test_class_errors_wrap_around_the_circle():
-    angle, position = class_errors([0, 71, 36, 10], [0, 3, 17, 5], [71, 0, 0, 10], [2, 3, 0, 5],
-                                   ClassSpace())  # fmt: skip
+    angle, position = ClassSpace().class_errors([0, 71, 36, 10], [0, 3, 17, 5], [71, 0, 0, 10],
+                                                [2, 3, 0, 5])  # fmt: skip
     np.testing.assert_allclose(angle, [5.0, 5.0, 180.0, 0.0])
     np.testing.assert_allclose(position, [2.0, 0.0, 17.0, 0.0])
 
