@@ -36,6 +36,8 @@ class Environment(Protocol):
 
 
 class _TapObserver:
+    """What environments share: the default observer and the clamping to the band."""
+
     def observer(self, likelihood, params):
         def observe(key, angle_deg, offset_mm):
             return likelihood.log_likelihood(params, self.tap(key, angle_deg, offset_mm))
