@@ -44,6 +44,10 @@ class Contour(Protocol):
 
     def edge_pose(self, x_mm, y_mm) -> EdgePose: ...
 
+    def boundary(self, fraction):
+        """The edge point ``(x, y)`` at polar angle ``360 * fraction`` deg from the centre."""
+        ...
+
     @property
     def perimeter_mm(self) -> float: ...
 
