@@ -1,6 +1,7 @@
 """palpate: active and adaptive Bayesian tactile perception, as numpyro programs on JAX."""
 
-from palpate.exploration import Circle, EdgePose
+from palpate.adaptation import strategy_named
+from palpate.exploration import Circle, DatasetEnvironment, EdgePose, run_experiment
 from palpate.inference import decide
 from palpate.io import (
     FingertipParams,
@@ -24,6 +25,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Circle",
     "ClassSpace",
+    "DatasetEnvironment",
     "EdgePose",
     "FingertipParams",
     "GaussianLikelihood",
@@ -37,4 +39,6 @@ __all__ = [
     "datasets",
     "decide",
     "likelihood_named",
+    "run_experiment",
+    "strategy_named",
 ]

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from palpate.adaptation import STRATEGIES
+from palpate.adaptation import CONFIDENCES, FORWARD_MODELS, STRATEGIES
 from palpate.exploration import OBJECTS, PAPER_THRESHOLDS
 from palpate.models import LIKELIHOODS
 
@@ -58,7 +58,8 @@ def _reproduce(args) -> None:
     import numpy as np
 
     from palpate.adaptation import strategy_named
-    from palpate.analysis.figures import plot_errors, plot_paths
+    from palpate.analysis.figures import plot_adaptation, plot_errors, plot_paths
+    from palpate.analysis.tradeoff import taps_to_reach
     from palpate.exploration import (
         DatasetEnvironment,
         SimulatedEnvironment,
@@ -71,7 +72,8 @@ def _reproduce(args) -> None:
 
     # every argument is checked before any work
     likelihood, contour = likelihood_named(args.likelihood), object_named(args.object)
-    strategies = [strategy_named(name) for name in args.strategies]
+    names = [name for arg in args.strategies for name in arg.split(",") if name]
+    strategies = [strategy_named(name, args.forward, args.confidence) for name in names]
     thresholds = check_thresholds(args.thresholds)
     out = Path(args.out)
     start = time.perf_counter()
@@ -84,19 +86,37 @@ def _reproduce(args) -> None:
         n_runs=args.runs, n_decisions=args.decisions, key=jax.random.PRNGKey(args.seed),
         contour=contour, progress=not args.quiet,
     )  # fmt: skip
-    results.attrs.update(seed=args.seed, object=args.object)
+    results.attrs.update(seed=args.seed, object=args.object, forward=args.forward,
+                         confidence=args.confidence)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     compressed = {name: {"zlib": True, "complevel": 4} for name in results.data_vars}
     results.to_netcdf(out / "results.nc", engine="h5netcdf", encoding=compressed)
-    summary = results[["angle_error_deg", "position_error_mm", "taps"]].mean(("run", "decision"))
+    columns = ["angle_error_deg", "position_error_mm", "taps", "alpha", "prediction_correct"]
+    summary = results[columns].mean(("run", "decision"))
     summary.to_dataframe().to_csv(out / "summary.csv")
-    plot_errors(results).savefig(out / "fig5_errors.png", dpi=120)
-    plot_paths(results, contour).savefig(out / "fig6_paths.png", dpi=120)
+    written = ["results.nc", "summary.csv"]
+    figures = {"fig5_errors.png": plot_errors(results),
+               "fig6_paths.png": plot_paths(results, contour)}  # fmt: skip
+    for number, name in ((7, "weighted_prior"), (8, "weighted_posterior")):
+        if name in names and "active" in names:
+            figures[f"fig{number}_{name}.png"] = plot_errors(
+                results, ["active", name], title=f"{name} against active perception"
+            )
+    if any(STRATEGIES[name] for name in names):
+        figures["fig9_adaptation.png"] = plot_adaptation(results)
+    for name, figure in figures.items():
+        figure.savefig(out / name, dpi=120)
+    written += list(figures)
     picked = [results.threshold.values[np.argmin(np.abs(results.threshold.values - t))]
               for t in (0.0, 0.5, 0.99)]  # fmt: skip
-    print(summary.sel(threshold=picked).to_dataframe().round(2).to_string())
-    print(f"wrote {out / 'results.nc'}, summary.csv, fig5_errors.png, fig6_paths.png "
-          f"({time.perf_counter() - start:.0f} s)")  # fmt: skip
+    print(summary.sel(threshold=sorted(set(picked))).to_dataframe().round(3).to_string())
+    if "active" in names and len(names) > 1:
+        reach = taps_to_reach(results)
+        reach.to_csv(out / "taps_to_reach.csv")
+        written.append("taps_to_reach.csv")
+        print("taps to reach active perception's best angle error:")
+        print(reach.round(3).to_string())
+    print(f"wrote {', '.join(written)} in {out} ({time.perf_counter() - start:.0f} s)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -127,9 +147,23 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument(
         "--strategies",
         nargs="+",
-        default=["active"],
+        default=list(STRATEGIES),
         metavar="NAME",
-        help=f"strategies (active; known: {', '.join(STRATEGIES)})",
+        help=f"strategies, separated by commas or spaces (all: {','.join(STRATEGIES)})",
+    )
+    reproduce.add_argument(
+        "--forward",
+        default="bayes",
+        choices=sorted(FORWARD_MODELS),
+        help="how the adaptive strategies learn Delta: paper (PIG, Eq. 14-18) or bayes "
+        "(Dirichlet-categorical; the default)",
+    )
+    reproduce.add_argument(
+        "--confidence",
+        default="paper",
+        choices=sorted(CONFIDENCES),
+        help="their confidence alpha: paper (Eq. 19-22; the default) or dbn (a dynamic "
+        "Bayesian network)",
     )
     reproduce.add_argument("--object", default="circle", choices=sorted(OBJECTS))
     reproduce.add_argument(

@@ -25,3 +25,14 @@ def default_pair(_private_cache):
     from palpate.io import datasets
 
     return datasets.default("train", progress=False), datasets.default("test", progress=False)
+
+
+@pytest.fixture(scope="session")
+def fitted(default_pair):
+    """The full-covariance Gaussian fitted on the default training set, and the default test
+    set as an environment."""
+    from palpate.exploration import DatasetEnvironment
+    from palpate.models import GaussianLikelihood
+
+    likelihood = GaussianLikelihood(covariance="full")
+    return likelihood, likelihood.fit(default_pair[0]), DatasetEnvironment(default_pair[1])

@@ -54,15 +54,38 @@ def test_reproduce_writes_results_and_figures(default_pair, tmp_path, capsys):
             "--out", str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
     results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
-    assert dict(results.taps.sizes) == {"strategy": 1, "threshold": 3, "run": 2, "decision": 5}
-    for name in ("angle_error_deg", "position_error_mm", "taps"):
+    assert dict(results.taps.sizes) == {"strategy": 3, "threshold": 3, "run": 2, "decision": 5}
+    assert list(results.strategy.values) == ["active", "weighted_prior", "weighted_posterior"]
+    for name in ("angle_error_deg", "position_error_mm", "taps", "delta", "alpha",
+                 "prediction_correct"):  # fmt: skip
         assert name in results
     assert list(results.threshold.values) == [0.0, 0.5, 0.99]
-    for figure in ("fig5_errors.png", "fig6_paths.png"):
+    assert results.alpha.sel(strategy="active").isnull().all()
+    adaptive = results.alpha.sel(strategy="weighted_prior", decision=slice(2, None))
+    assert ((adaptive >= 0) & (adaptive <= 1)).all()
+    for figure in ("fig5_errors.png", "fig6_paths.png", "fig7_weighted_prior.png",
+                   "fig8_weighted_posterior.png", "fig9_adaptation.png"):  # fmt: skip
         assert (out / figure).read_bytes()[:4] == b"\x89PNG"
-    assert "angle_error_deg" in capsys.readouterr().out
+    assert (out / "taps_to_reach.csv").exists()
+    printed = capsys.readouterr().out
+    assert "angle_error_deg" in printed and "taps to reach" in printed
 
 
-def test_reproduce_refuses_bad_thresholds(default_pair, capsys):
+def test_reproduce_takes_strategies_with_commas_and_the_adaptation_modes(default_pair, tmp_path):
+    out = tmp_path / "report"
+    args = ["reproduce", "--runs", "1", "--decisions", "4", "--thresholds", "0.9",
+            "--strategies", "active,weighted_posterior", "--forward", "paper", "--confidence",
+            "dbn", "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
+    assert list(results.strategy.values) == ["active", "weighted_posterior"]
+    assert (results.attrs["forward"], results.attrs["confidence"]) == ("paper", "dbn")
+    assert not (out / "fig7_weighted_prior.png").exists()
+    assert (out / "fig8_weighted_posterior.png").exists()
+
+
+def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert main(["reproduce", "--thresholds", "1.5", "--quiet", "--runs", "1"]) == 2
     assert "thresholds must be" in capsys.readouterr().err
+    assert main(["reproduce", "--strategies", "active,greedy", "--quiet", "--runs", "1"]) == 2
+    assert "unknown strategy 'greedy'" in capsys.readouterr().err

@@ -1,21 +1,62 @@
 """Perception strategies: where a decision's prior comes from, and what it decides on.
 
 A strategy carries its own state from one decision to the next (a pytree in the experiments'
-scan carry): `init` makes it, `prior` gives the log prior a decision starts from, and `conclude`
-turns the posterior at the threshold into the posterior the decision is taken on, updating the
-state. Active perception (the paper's Figure 4A) starts every decision from the flat prior and
-decides on the posterior itself; the adaptive strategies plug in here.
+scan carry): `init` makes it; `prior` gives the log prior a decision starts from; `conclude`
+turns the posterior at the threshold into the posterior the decision is taken on, and says how
+it adapted (`Adaptation`). Both return the updated state.
+
+- `Active`, active Bayesian perception (the paper's Figure 4A): the flat prior every time.
+- `Weighted`, the adaptive strategies (Figures 4B-C): the forward model's prediction mixed with
+  the flat prior (Eq. 11, ``weighted_prior``) or with the posterior (Eq. 12,
+  ``weighted_posterior``), weighted by the confidence alpha.
 """
 
 from __future__ import annotations
 
 from typing import Any, NamedTuple, Protocol
 
+import jax
 import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import logsumexp
 
+from palpate.adaptation.confidence import ConfidenceState, PaperConfidence, confidence_named
+from palpate.adaptation.forward import (
+    ForwardState,
+    PigForward,
+    forward_named,
+    predict,
+    signed_shift,
+)
 from palpate.models.classes import ClassSpace
 
-__all__ = ["STRATEGIES", "Active", "Strategy", "strategy_named"]
+__all__ = [
+    "STRATEGIES",
+    "Active",
+    "Adaptation",
+    "Strategy",
+    "Weighted",
+    "WeightedState",
+    "mix",
+    "strategy_named",
+]
+
+
+class Adaptation(NamedTuple):
+    """How a strategy adapted one decision (NaN and -1 where it made no prediction).
+
+    Attributes:
+        delta: the forward model's shift Delta, signed angle classes.
+        alpha: the confidence the prediction was weighted with.
+        predicted_angle: the prediction's most probable angle class ``v*``.
+    """
+
+    delta: jnp.ndarray
+    alpha: jnp.ndarray
+    predicted_angle: jnp.ndarray
+
+
+NO_ADAPTATION = Adaptation(np.float32(np.nan), np.float32(np.nan), np.int32(-1))
 
 
 class Strategy(Protocol):
@@ -23,12 +64,12 @@ class Strategy(Protocol):
 
     def init(self, classes: ClassSpace) -> Any: ...
 
-    def prior(self, state, classes: ClassSpace) -> jnp.ndarray:
-        """Log prior ``[n_classes]`` at the start of a decision."""
+    def prior(self, state, classes: ClassSpace) -> tuple[jnp.ndarray, Any]:
+        """``(log prior [n_classes], state)`` at the start of a decision."""
         ...
 
     def conclude(self, state, log_posterior, classes: ClassSpace):
-        """``(log posterior to decide on [n_classes], next state)``."""
+        """``(log posterior to decide on [n_classes], next state, Adaptation)``."""
         ...
 
 
@@ -41,17 +82,116 @@ class Active(NamedTuple):
         return ()
 
     def prior(self, state, classes: ClassSpace):
-        return classes.log_prior()
+        return classes.log_prior(), state
 
     def conclude(self, state, log_posterior, classes: ClassSpace):
-        return log_posterior, state
+        return log_posterior, state, NO_ADAPTATION
 
 
-STRATEGIES = {"active": Active}
+def mix(alpha, log_p, log_q):
+    """``log(alpha p + (1 - alpha) q)`` (Eq. 11-12) of log-probabilities."""
+    return jnp.logaddexp(jnp.log(alpha) + log_p, jnp.log1p(-alpha) + log_q)
 
 
-def strategy_named(name: str) -> Strategy:
-    """A strategy with default settings by name: one of `STRATEGIES`."""
+def _log_angle(log_belief, classes: ClassSpace):
+    return logsumexp(log_belief.reshape(classes.n_angles, classes.n_positions), axis=-1)
+
+
+def _select(when, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(when, a, b), new, old)
+
+
+class WeightedState(NamedTuple):
+    """Attributes:
+    log_posterior: ``[n_classes]`` the last decision's posterior (what was perceived).
+    log_predict, log_prior: ``[n_classes]`` the current decision's prediction and prior.
+    forward: the forward model's `ForwardState`; confidence: its `ConfidenceState`.
+    decisions: decisions concluded so far.
+    """
+
+    log_posterior: jnp.ndarray
+    log_predict: jnp.ndarray
+    log_prior: jnp.ndarray
+    forward: ForwardState
+    confidence: ConfidenceState
+    decisions: jnp.ndarray
+
+
+class Weighted(NamedTuple):
+    """An adaptive weighted strategy.
+
+    The forward model predicts each decision's angle from the last one's posterior (Eq. 13,
+    `palpate.adaptation.predict`). It needs one pair of decisions to learn Delta from, so it
+    predicts from the third decision on. The posterior the perception reached, not the mixture
+    decided on, is what the forward model learns from, predicts from and the confidence
+    assesses: Eq. 12's mixture feeding the next prediction would compound predictions with
+    predictions. Both weigh with the confidence from the decisions before: updating it with the
+    decision's own taps first would let Eq. 12 count them twice.
+
+    Attributes:
+        name: ``weighted_prior`` or ``weighted_posterior``.
+        weigh: ``prior`` (Eq. 11) or ``posterior`` (Eq. 12).
+        forward: a learner of Delta from `palpate.adaptation.forward`.
+        confidence: a confidence from `palpate.adaptation.confidence`.
+    """
+
+    name: str
+    weigh: str
+    forward: Any = PigForward()
+    confidence: Any = PaperConfidence()
+
+    def init(self, classes: ClassSpace) -> WeightedState:
+        if self.weigh not in ("prior", "posterior"):
+            raise ValueError(f"weigh must be 'prior' or 'posterior', got {self.weigh!r}")
+        flat = classes.log_prior()
+        return WeightedState(flat, flat, flat, self.forward.init(classes),
+                             self.confidence.init(), jnp.zeros((), jnp.int32))  # fmt: skip
+
+    def prior(self, state: WeightedState, classes: ClassSpace):
+        log_predict = predict(state.log_posterior, self.forward.shift_probs(state.forward),
+                              classes)  # fmt: skip
+        log_prior = classes.log_prior()
+        if self.weigh == "prior":
+            alpha = jnp.where(state.decisions >= 2, state.confidence.alpha, 0.0)
+            log_prior = mix(alpha, log_predict, log_prior)  # Eq. 11
+        return log_prior, state._replace(log_predict=log_predict, log_prior=log_prior)
+
+    def conclude(self, state: WeightedState, log_posterior, classes: ClassSpace):
+        ready = state.decisions >= 2
+        predicted, perceived = (_log_angle(b, classes) for b in (state.log_predict, log_posterior))
+        started = _log_angle(state.log_prior, classes)
+        assessed = self.confidence.assess(state.confidence, predicted, started, perceived)
+        alpha = jnp.where(ready, state.confidence.alpha, 0.0)
+        decision = log_posterior
+        if self.weigh == "posterior":
+            decision = mix(alpha, state.log_predict, log_posterior)  # Eq. 12
+        learnt = self.forward.learn(state.forward, _log_angle(state.log_posterior, classes),
+                                    perceived)  # fmt: skip
+        next_state = state._replace(
+            log_posterior=log_posterior,
+            forward=_select(state.decisions >= 1, learnt, state.forward),
+            confidence=_select(ready, assessed, state.confidence),
+            decisions=state.decisions + 1,
+        )
+        delta = signed_shift(self.forward.delta(state.forward), classes.n_angles)
+        record = Adaptation(
+            jnp.where(ready, delta, jnp.nan).astype(jnp.float32),
+            jnp.where(ready, alpha, jnp.nan).astype(jnp.float32),
+            jnp.where(ready, jnp.argmax(predicted), -1).astype(jnp.int32),
+        )
+        return decision, next_state, record
+
+
+STRATEGIES = {"active": None, "weighted_prior": "prior", "weighted_posterior": "posterior"}
+"""Strategy names, with what each weighs (None: nothing, active perception)."""
+
+
+def strategy_named(name: str, forward: str = "paper", confidence: str = "paper") -> Strategy:
+    """A strategy by name, one of `STRATEGIES`; the adaptive ones learn Delta with the
+    ``forward`` learner (``paper`` or ``bayes``) and weigh it by the ``confidence`` (``paper`` or
+    ``dbn``)."""
     if name not in STRATEGIES:
         raise ValueError(f"unknown strategy {name!r}; choose one of {sorted(STRATEGIES)}")
-    return STRATEGIES[name]()
+    forward, confidence = forward_named(forward), confidence_named(confidence)
+    weigh = STRATEGIES[name]
+    return Active() if weigh is None else Weighted(name, weigh, forward, confidence)

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-__all__ = ["plot_errors", "plot_paths", "plot_taxel_pressures", "tap_pressure"]
+__all__ = ["plot_adaptation", "plot_errors", "plot_paths", "plot_taxel_pressures", "tap_pressure"]
 
 
 def tap_pressure(taps: xr.DataArray, n_rest: int = 5) -> xr.DataArray:
@@ -64,9 +64,12 @@ _ERROR_ROWS = (
 )
 
 
-def plot_errors(results: xr.Dataset) -> plt.Figure:
-    """The paper's Figure 5: angle and position errors against the belief threshold and
-    against the reaction time (mean taps per decision), one curve per strategy."""
+def plot_errors(results: xr.Dataset, strategies=None, title: str | None = None) -> plt.Figure:
+    """The paper's Figures 5, 7 and 8: angle and position errors against the belief threshold
+    and against the reaction time (mean taps per decision), one curve per strategy (all of
+    ``results``' unless ``strategies`` names some)."""
+    if strategies is not None:
+        results = results.sel(strategy=list(strategies))
     curves = _curves(results)
     fig, axes = plt.subplots(2, 2, figsize=(9, 6.5), constrained_layout=True)
     for strategy in curves.strategy.values:
@@ -80,7 +83,38 @@ def plot_errors(results: xr.Dataset) -> plt.Figure:
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
     axes[0, 0].legend()
-    fig.suptitle("Errors against threshold and reaction time (mean over runs and decisions)")
+    fig.suptitle(title or "Errors against threshold and reaction time (mean over runs and "
+                 "decisions)")  # fmt: skip
+    return fig
+
+
+def plot_adaptation(results: xr.Dataset) -> plt.Figure:
+    """The paper's Figure 9: per adaptive strategy (a row each), the forward model's accuracy
+    (the fraction of runs whose prediction was the true angle class) and the mean confidence
+    alpha, against the decision, one curve per threshold."""
+    adaptive = [s for s in results.strategy.values
+                if results.alpha.sel(strategy=s).notnull().any()]  # fmt: skip
+    if not adaptive:
+        raise ValueError("the results hold no adaptive strategy (every alpha is NaN)")
+    fig, axes = plt.subplots(len(adaptive), 2, figsize=(10, 3.4 * len(adaptive)), squeeze=False,
+                             sharex=True, constrained_layout=True)  # fmt: skip
+    colours = plt.get_cmap("viridis")(np.linspace(0, 1, results.sizes["threshold"]))
+    for row, strategy in zip(axes, adaptive, strict=True):
+        sel = results.sel(strategy=strategy)
+        curves = (("prediction_correct", "forward-model accuracy"), ("alpha", "confidence alpha"))
+        for ax, (name, label) in zip(row, curves, strict=True):
+            mean = sel[name].mean("run")
+            for colour, threshold in zip(colours, results.threshold.values, strict=True):
+                ax.plot(mean.decision, mean.sel(threshold=threshold), color=colour, lw=0.9,
+                        label=f"{threshold:g}")  # fmt: skip
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_ylabel(label)
+            ax.set_title(strategy, fontsize=9)
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("decision")
+    axes[0, 1].legend(title="beta", fontsize=6, ncol=3, loc="lower right")
+    fig.suptitle("Forward model and confidence over the run (mean over runs)")
     return fig
 
 

@@ -1,24 +1,27 @@
-"""Active perception and contour following for one run (Eq. 1-10, the paper's Figure 4A).
+"""Active perception and contour following for one run (Eq. 1-10, the paper's Figure 4).
 
-A run is a sequence of decisions from a random start near the edge. Within a decision the sensor
+A run is a sequence of decisions from a random start near the edge. Each starts from the
+strategy's prior and ends with the strategy's conclusion. Within a decision the sensor
 taps until the largest angle marginal exceeds the threshold (or ``max_taps``); between taps it is
 repositioned by ``u_fix - u_hat`` position classes along the estimated edge normal (Eq. 9-10) and
 the belief's position axis is shifted by that move (the filter's transition). After a decision it
 steps ``step_mm`` along the perceived edge's tangent (counter-clockwise). Pure and jittable:
-experiments vmap it over runs and thresholds.
+experiments vmap it over runs.
 """
 
 from __future__ import annotations
 
+from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from palpate.exploration.objects import EdgePose
 from palpate.inference.filtering import filter_step, map_estimate
 from palpate.models.classes import ClassSpace
 
-__all__ = ["DecisionRecord", "follow_contour", "start_position"]
+__all__ = ["DecisionRecord", "follow_contour", "follow_edges", "start_position"]
 
 
 class DecisionRecord(NamedTuple):
@@ -30,6 +33,9 @@ class DecisionRecord(NamedTuple):
         true_angle_deg, true_offset_mm: that pose itself (offset from the edge, not clamped).
         taps: taps used (the reaction time); decided: whether the threshold was crossed.
         x_mm, y_mm: the sensor's position at the decision (the path).
+        delta, alpha: the strategy's shift and confidence (`palpate.adaptation.Adaptation`).
+        prediction_correct: 1 where the prediction's most probable angle class was the true
+            one, 0 where not, NaN where the strategy made no prediction.
     """
 
     angle_class: jnp.ndarray
@@ -42,6 +48,9 @@ class DecisionRecord(NamedTuple):
     decided: jnp.ndarray
     x_mm: jnp.ndarray
     y_mm: jnp.ndarray
+    delta: jnp.ndarray
+    alpha: jnp.ndarray
+    prediction_correct: jnp.ndarray
 
 
 def _unit(angle_deg):
@@ -61,6 +70,71 @@ def start_position(key, contour, classes: ClassSpace):
     return edge + offset * _unit(normal)
 
 
+def _perceive(key, threshold, log_prior, xy, *, pose_at, observe, classes: ClassSpace,
+              max_taps: int, u_fix: int):  # fmt: skip
+    """One decision of active perception from ``xy``: tap until the largest angle marginal
+    exceeds the threshold (Eq. 8) or ``max_taps``, repositioning between taps (Eq. 9-10).
+
+    Returns:
+        ``(taps, log_posterior, xy, crossed, pose)`` at the last tap.
+    """
+
+    def tap_step(state):
+        t, log_belief, belief, xy, move, _, pose = state
+        pose = pose_at(xy)
+        log_lik = observe(jax.random.fold_in(key, t), pose.angle_deg, pose.offset_mm)
+        log_belief, belief, position_probs, angle_probs = filter_step(
+            log_belief, belief, move, log_lik, classes
+        )
+        crossed = angle_probs.max() > threshold  # Eq. 8
+        angle, position = jnp.argmax(angle_probs), jnp.argmax(position_probs)  # Eq. 8-9
+        # Eq. 10: reposition towards u_fix along the estimated normal, unless decided
+        move = jnp.where(crossed, 0, u_fix - position)
+        xy = xy + move * classes.position_step_mm * _unit(angle * classes.angle_step_deg)
+        return t + 1, log_belief, belief, xy, move, crossed, pose
+
+    def running(state):
+        t, *_, crossed, _ = state
+        return (t < max_taps) & ~crossed
+
+    init = (0, log_prior, jnp.exp(log_prior), xy, 0, False, pose_at(xy))
+    taps, log_posterior, _, xy, _, crossed, pose = jax.lax.while_loop(running, tap_step, init)
+    return taps, log_posterior, xy, crossed, pose
+
+
+def _decisions(key, threshold, targets, start, *, pose_of, next_xy, strategy,
+               classes: ClassSpace, **perceive) -> DecisionRecord:  # fmt: skip
+    """Decisions scanned over ``targets``, one each: the strategy's prior, active perception at
+    ``pose_of(target)``, the strategy's conclusion, then ``next_xy`` for the next one."""
+
+    def decision(carry, indexed):
+        index, target = indexed
+        xy, strategy_state = carry
+        log_prior, strategy_state = strategy.prior(strategy_state, classes)
+        taps, log_posterior, xy, crossed, pose = _perceive(
+            jax.random.fold_in(key, index), threshold, log_prior, xy,
+            pose_at=partial(pose_of, target), classes=classes, **perceive,
+        )  # fmt: skip
+        belief, strategy_state, adaptation = strategy.conclude(strategy_state, log_posterior,
+                                                               classes)  # fmt: skip
+        angle, position = map_estimate(belief, classes)
+        true_angle = classes.angle_class_of(pose.angle_deg)
+        record = DecisionRecord(
+            angle, position, true_angle,
+            classes.position_class_of(pose.offset_mm + classes.edge_mm),
+            pose.angle_deg, pose.offset_mm, taps, crossed, xy[0], xy[1],
+            adaptation.delta, adaptation.alpha,
+            jnp.where(adaptation.predicted_angle < 0, jnp.nan,
+                      adaptation.predicted_angle == true_angle).astype(jnp.float32),
+        )  # fmt: skip
+        return (next_xy(xy, angle, target), strategy_state), record
+
+    n = jax.tree.leaves(targets)[0].shape[0]
+    carry = (start, strategy.init(classes))
+    _, records = jax.lax.scan(decision, carry, (jnp.arange(n), targets))
+    return records
+
+
 def follow_contour(
     key, threshold, *, observe, strategy, contour, classes: ClassSpace, n_decisions: int,
     max_taps: int, step_mm: float, u_fix: int
@@ -76,44 +150,38 @@ def follow_contour(
         u_fix: the position class active perception moves the sensor to.
     """
     k_start, k_run = jax.random.split(key)
-    step_class_mm = classes.position_step_mm
 
-    def tap_step(state):
-        t, log_belief, belief, xy, move, _, key_decision, pose = state
-        pose = contour.edge_pose(xy[0], xy[1])
-        log_lik = observe(jax.random.fold_in(key_decision, t), pose.angle_deg, pose.offset_mm)
-        log_belief, belief, position_probs, angle_probs = filter_step(
-            log_belief, belief, move, log_lik, classes
-        )
-        crossed = angle_probs.max() > threshold  # Eq. 8
-        angle, position = jnp.argmax(angle_probs), jnp.argmax(position_probs)  # Eq. 8-9
-        # Eq. 10: reposition towards u_fix along the estimated normal, unless decided
-        move = jnp.where(crossed, 0, u_fix - position)
-        xy = xy + move * step_class_mm * _unit(angle * classes.angle_step_deg)
-        return t + 1, log_belief, belief, xy, move, crossed, key_decision, pose
+    def step_along_tangent(xy, angle, _):
+        return xy + step_mm * _unit(angle * classes.angle_step_deg + 90.0)
 
-    def running(state):
-        t, *_, crossed, _, _ = state
-        return (t < max_taps) & ~crossed
+    return _decisions(
+        k_run, threshold, jnp.zeros(n_decisions), start_position(k_start, contour, classes),
+        pose_of=lambda _, xy: contour.edge_pose(xy[0], xy[1]), next_xy=step_along_tangent,
+        strategy=strategy, classes=classes, observe=observe, max_taps=max_taps, u_fix=u_fix,
+    )  # fmt: skip
 
-    def decision(carry, index):
-        xy, strategy_state = carry
-        key_decision = jax.random.fold_in(k_run, index)
-        prior = strategy.prior(strategy_state, classes)
-        init = (0, prior, jnp.exp(prior), xy, 0, False, key_decision,
-                contour.edge_pose(xy[0], xy[1]))  # fmt: skip
-        taps, belief, _, xy, _, crossed, _, pose = jax.lax.while_loop(running, tap_step, init)
-        belief, strategy_state = strategy.conclude(strategy_state, belief, classes)
-        angle, position = map_estimate(belief, classes)
-        record = DecisionRecord(
-            angle, position,
-            classes.angle_class_of(pose.angle_deg),
-            classes.position_class_of(pose.offset_mm + classes.edge_mm),
-            pose.angle_deg, pose.offset_mm, taps, crossed, xy[0], xy[1],
-        )  # fmt: skip
-        tangent = _unit(angle * classes.angle_step_deg + 90.0)
-        return (xy + step_mm * tangent, strategy_state), record
 
-    start = start_position(k_start, contour, classes)
-    _, records = jax.lax.scan(decision, (start, strategy.init(classes)), jnp.arange(n_decisions))
-    return records
+def follow_edges(
+    key, threshold, angles_deg, *, observe, strategy, classes: ClassSpace, max_taps: int,
+    u_fix: int, start_offset_mm: float = 0.0
+) -> DecisionRecord:  # fmt: skip
+    """Decisions on a sequence of straight edges, one per decision, whose normals point at
+    ``angles_deg`` ``[n_decisions]``: a traversal with any angle sequence (a constant turn, random
+    jumps), without the geometry of an object. Each edge passes through the origin; the sensor
+    starts ``start_offset_mm`` from the first and keeps its offset from one edge to the next.
+    """
+    angles_deg = jnp.asarray(angles_deg, jnp.float32)
+
+    def pose_of(target, xy):
+        angle, _ = target
+        return EdgePose(jnp.mod(angle, 360.0), xy @ _unit(angle))
+
+    def keep_offset(xy, _, target):
+        angle, next_angle = target
+        return (xy @ _unit(angle)) * _unit(next_angle)
+
+    return _decisions(
+        key, threshold, (angles_deg, jnp.roll(angles_deg, -1)),
+        start_offset_mm * _unit(angles_deg[0]), pose_of=pose_of, next_xy=keep_offset,
+        strategy=strategy, classes=classes, observe=observe, max_taps=max_taps, u_fix=u_fix,
+    )  # fmt: skip

@@ -5,7 +5,6 @@ from __future__ import annotations
 from functools import partial
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
@@ -47,14 +46,16 @@ def run_experiment(
     max_taps: int = 50,
     step_mm: float | None = None,
     u_fix: int | None = None,
-    runs_per_batch: int = 50,
+    runs_per_batch: int = 100,
     progress: bool = True,
 ) -> xr.Dataset:
     """Contour following with every strategy at every threshold, ``n_runs`` runs each.
 
-    Runs and thresholds are vmapped, decisions scanned; runs go in batches of
-    ``runs_per_batch`` (memory, and the progress bar). Run ``i`` always uses the ``i``-th key of
-    ``split(key, n_runs)``, so the batching never changes the numbers.
+    Runs are vmapped in batches of ``runs_per_batch``, decisions scanned, taps in a while loop;
+    each strategy is compiled once and called per threshold, so a batch's decisions wait only
+    for the slowest run at the same threshold (vmapping thresholds too would make every lane wait
+    for the highest's taps). Run ``i`` always uses the ``i``-th key of ``split(key, n_runs)``, so
+    the batching never changes the numbers.
 
     Args:
         likelihood, params: the likelihood and its fitted parameters.
@@ -71,7 +72,8 @@ def run_experiment(
     Returns:
         dims ``(strategy, threshold, run, decision)``: ``angle_error_deg``,
         ``position_error_mm``, ``taps``, ``decided``, the perceived and true angles and
-        positions, and the path ``x_mm``, ``y_mm``.
+        positions, the path ``x_mm``, ``y_mm``, and the adaptation: ``delta`` (angle classes),
+        ``alpha`` and ``prediction_correct`` (NaN where a strategy made no prediction).
     """
     classes: ClassSpace = environment.classes
     thresholds = check_thresholds(thresholds)
@@ -89,19 +91,22 @@ def run_experiment(
     keys = jax.random.split(key, n_runs)
 
     records = []
-    with tqdm(total=len(strategies) * n_runs, desc="runs", unit="run",
+    with tqdm(total=len(strategies) * len(thresholds) * n_runs, desc="runs", unit="run",
               disable=not progress) as bar:  # fmt: skip
         for strategy in strategies:
             run = partial(follow_contour, observe=observe, strategy=strategy, contour=contour,
                           classes=classes, n_decisions=n_decisions, max_taps=max_taps,
                           step_mm=step_mm, u_fix=u_fix)  # fmt: skip
-            batched = jax.jit(jax.vmap(jax.vmap(run, in_axes=(0, None)), in_axes=(None, 0)))
-            parts = []
-            for lo in range(0, n_runs, runs_per_batch):
-                chunk = keys[lo : lo + runs_per_batch]
-                parts.append(jax.tree.map(np.asarray, batched(chunk, jnp.asarray(thresholds))))
-                bar.update(len(chunk))
-            records.append(jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts))
+            batched = jax.jit(jax.vmap(run, in_axes=(0, None)))
+            per_threshold = []
+            for threshold in thresholds:
+                parts = []
+                for lo in range(0, n_runs, runs_per_batch):
+                    chunk = keys[lo : lo + runs_per_batch]
+                    parts.append(jax.tree.map(np.asarray, batched(chunk, np.float32(threshold))))
+                    bar.update(len(chunk))
+                per_threshold.append(jax.tree.map(lambda *xs: np.concatenate(xs), *parts))
+            records.append(jax.tree.map(lambda *xs: np.stack(xs), *per_threshold))
     record = jax.tree.map(lambda *xs: np.stack(xs), *records)  # [strategy, threshold, run, dec]
     return _to_dataset(record, strategies, thresholds, classes, likelihood, contour, environment)
 
@@ -124,6 +129,9 @@ def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environ
         "true_offset_mm": r.true_offset_mm,
         "x_mm": r.x_mm,
         "y_mm": r.y_mm,
+        "delta": r.delta,
+        "alpha": r.alpha,
+        "prediction_correct": r.prediction_correct,
     }
     return xr.Dataset(
         {name: (dims, np.asarray(value)) for name, value in variables.items()},

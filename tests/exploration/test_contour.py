@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from palpate.adaptation import Active
-from palpate.exploration import Circle, DatasetEnvironment, follow_contour, run_experiment
-from palpate.exploration.contour import start_position
-from palpate.models import ClassSpace, GaussianLikelihood
+from palpate.exploration import Circle, follow_contour, run_experiment
+from palpate.exploration.contour import follow_edges, start_position
+from palpate.models import ClassSpace
 
 SPACE = ClassSpace()
 CIRCLE = Circle()
@@ -55,12 +55,6 @@ def test_a_decision_steps_along_the_perceived_tangent():
     direction = (xy[1] - xy[0]) / 3.5
     assert abs(direction @ [np.cos(normal), np.sin(normal)]) < 1e-5
     assert np.cos(normal) * direction[1] - np.sin(normal) * direction[0] > 0
-
-
-@pytest.fixture(scope="module")
-def fitted(default_pair):
-    likelihood = GaussianLikelihood(covariance="full")
-    return likelihood, likelihood.fit(default_pair[0]), DatasetEnvironment(default_pair[1])
 
 
 def test_experiment_equals_a_plain_loop_over_runs(fitted):
@@ -111,3 +105,19 @@ def test_bad_experiment_input_is_refused(fitted):
     wrong = params._replace(loc=params.loc[:36], scale_tril=params.scale_tril[:36])
     with pytest.raises(ValueError, match="fitted for 36 x 18"):
         run_experiment(likelihood, wrong, environment, progress=False)
+
+
+def test_follow_edges_keeps_the_offset_from_one_edge_to_the_next():
+    angles = jax.numpy.array([10.0, 95.0, 300.0, 43.0])
+    record = jax.jit(partial(follow_edges, observe=oracle, strategy=Active(), classes=SPACE,
+                             max_taps=1, u_fix=9, start_offset_mm=1.3))(jax.random.PRNGKey(0),
+                                                                        0.0, angles)  # fmt: skip
+    np.testing.assert_allclose(record.true_angle_deg, angles, atol=1e-4)
+    np.testing.assert_allclose(record.true_offset_mm, 1.3, atol=1e-5)  # one tap: no move
+    np.testing.assert_array_equal(record.true_angle_class, [2, 19, 60, 9])
+    assert np.isnan(record.alpha).all() and np.isnan(record.prediction_correct).all()
+    # with repositioning the sensor moves by u_fix - u_hat along the normal, here the true one
+    moved = jax.jit(partial(follow_edges, observe=oracle, strategy=Active(), classes=SPACE,
+                            max_taps=2, u_fix=9, start_offset_mm=1.3))(jax.random.PRNGKey(0),
+                                                                       1.0, angles)  # fmt: skip
+    np.testing.assert_allclose(moved.true_offset_mm, 0.3, atol=1e-4)
