@@ -55,11 +55,10 @@ def _likelihood_compare(args) -> None:
 
 def _reproduce(args) -> None:
     import jax
-    import numpy as np
 
     from palpate.adaptation import strategy_named
-    from palpate.analysis.figures import plot_adaptation, plot_errors, plot_paths
-    from palpate.analysis.tradeoff import taps_to_reach
+    from palpate.analysis.likelihoods import compare_likelihoods, write_comparison
+    from palpate.analysis.report import write_report
     from palpate.exploration import (
         DatasetEnvironment,
         SimulatedEnvironment,
@@ -74,49 +73,68 @@ def _reproduce(args) -> None:
     likelihood, contour = likelihood_named(args.likelihood), object_named(args.object)
     names = [name for arg in args.strategies for name in arg.split(",") if name]
     strategies = [strategy_named(name, args.forward, args.confidence) for name in names]
+    compared = [likelihood_named(name) for name in dict.fromkeys(args.compare_likelihoods)]
     thresholds = check_thresholds(args.thresholds)
     out = Path(args.out)
-    start = time.perf_counter()
+    timings, start = {}, time.perf_counter()
     train = datasets.default("train", progress=not args.quiet)
-    environment = (DatasetEnvironment(datasets.default("test", progress=not args.quiet))
-                   if args.environment == "dataset" else SimulatedEnvironment())  # fmt: skip
+    test = datasets.default("test", progress=not args.quiet)
+    environment = DatasetEnvironment(test) if args.environment == "dataset" \
+        else SimulatedEnvironment()  # fmt: skip
     params = likelihood.fit(train)
+    timings["datasets_and_fit"] = round(time.perf_counter() - start, 1)
     results = run_experiment(
         likelihood, params, environment, strategies=strategies, thresholds=thresholds,
         n_runs=args.runs, n_decisions=args.decisions, key=jax.random.PRNGKey(args.seed),
         contour=contour, progress=not args.quiet,
     )  # fmt: skip
+    timings["experiment"] = round(time.perf_counter() - start - sum(timings.values()), 1)
     results.attrs.update(seed=args.seed, object=args.object, forward=args.forward,
                          confidence=args.confidence)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     compressed = {name: {"zlib": True, "complevel": 4} for name in results.data_vars}
     results.to_netcdf(out / "results.nc", engine="h5netcdf", encoding=compressed)
-    columns = ["angle_error_deg", "position_error_mm", "taps", "alpha", "prediction_correct"]
+    table = None
+    if compared:
+        table = compare_likelihoods(train, test, compared, progress=not args.quiet)
+        write_comparison(table, out)
+        timings["likelihoods"] = round(time.perf_counter() - start - sum(timings.values()), 1)
+    index = write_report(results, out, contour=contour, likelihoods=table, timings=timings,
+                         command="palpate " + " ".join(sys.argv[1:]))  # fmt: skip
+    _print_summary(results)
+    print(f"wrote {index} and results.nc ({time.perf_counter() - start:.0f} s)")
+
+
+def _print_summary(results) -> None:
+    import numpy as np
+
+    columns = ["angle_error_deg", "position_error_mm", "taps", "alpha"]
     summary = results[columns].mean(("run", "decision"))
-    summary.to_dataframe().to_csv(out / "summary.csv")
-    written = ["results.nc", "summary.csv"]
-    figures = {"fig5_errors.png": plot_errors(results),
-               "fig6_paths.png": plot_paths(results, contour)}  # fmt: skip
-    for number, name in ((7, "weighted_prior"), (8, "weighted_posterior")):
-        if name in names and "active" in names:
-            figures[f"fig{number}_{name}.png"] = plot_errors(
-                results, ["active", name], title=f"{name} against active perception"
-            )
-    if any(STRATEGIES[name] for name in names):
-        figures["fig9_adaptation.png"] = plot_adaptation(results)
-    for name, figure in figures.items():
-        figure.savefig(out / name, dpi=120)
-    written += list(figures)
-    picked = [results.threshold.values[np.argmin(np.abs(results.threshold.values - t))]
-              for t in (0.0, 0.5, 0.99)]  # fmt: skip
-    print(summary.sel(threshold=sorted(set(picked))).to_dataframe().round(3).to_string())
-    if "active" in names and len(names) > 1:
-        reach = taps_to_reach(results)
-        reach.to_csv(out / "taps_to_reach.csv")
-        written.append("taps_to_reach.csv")
-        print("taps to reach active perception's best angle error:")
-        print(reach.round(3).to_string())
-    print(f"wrote {', '.join(written)} in {out} ({time.perf_counter() - start:.0f} s)")
+    picked = sorted({results.threshold.values[np.argmin(np.abs(results.threshold.values - t))]
+                     for t in (0.0, 0.5, 0.99)})  # fmt: skip
+    print(summary.sel(threshold=picked).to_dataframe().round(3).to_string())
+
+
+def _report(args) -> None:
+    import pandas as pd
+    import xarray as xr
+
+    from palpate.analysis.report import write_report
+    from palpate.exploration import object_named
+
+    path = Path(args.results)
+    if not path.exists():
+        raise FileNotFoundError(f"no results file {path}")
+    results = xr.load_dataset(path, engine="h5netcdf")
+    if "strategy" not in results.dims or "angle_error_deg" not in results:
+        raise ValueError(f"{path} does not hold experiment results (palpate reproduce writes them)")
+    name = results.attrs.get("object")
+    contour = object_named(name) if name else None
+    table = path.with_name("likelihoods.csv")
+    likelihoods = pd.read_csv(table, index_col=0) if table.exists() else None
+    index = write_report(results, args.out, contour=contour, likelihoods=likelihoods,
+                         command="palpate " + " ".join(sys.argv[1:]))  # fmt: skip
+    print(f"wrote {index}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -172,10 +190,22 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["dataset", "simulated"],
         help="recorded test taps (the paper's offline mode) or fresh ones",
     )
-    reproduce.add_argument("--out", default="reports/latest", help="output directory")
+    reproduce.add_argument(
+        "--compare-likelihoods",
+        nargs="*",
+        default=["histogram", "gaussian", "gaussian-full"],
+        metavar="NAME",
+        help="likelihoods compared in the report (histogram gaussian gaussian-full; none: skip)",
+    )
+    reproduce.add_argument("--out", default="reports/latest", help="report directory")
     reproduce.add_argument("--seed", type=int, default=0, help="seed of the runs (0)")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bars")
     reproduce.set_defaults(run=_reproduce)
+
+    report = commands.add_parser("report", help="rebuild a report from saved results")
+    report.add_argument("results", help="a results.nc written by palpate reproduce")
+    report.add_argument("--out", required=True, help="report directory")
+    report.set_defaults(run=_report)
 
     dataset = commands.add_parser("dataset", help="simulate, inspect and plot tap datasets")
     actions = dataset.add_subparsers(dest="action", required=True)

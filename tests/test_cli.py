@@ -1,3 +1,6 @@
+import json
+import re
+
 import numpy as np
 import pandas as pd
 import xarray as xr
@@ -48,40 +51,78 @@ def test_likelihood_compare(simulated_dir, tmp_path, capsys):
     assert (table["angle_error_deg"] < 90).all() and (table["position_error_mm"] < 9).all()
 
 
-def test_reproduce_writes_results_and_figures(default_pair, tmp_path, capsys):
+def linked_files(index):
+    """The files an index.md links to (figures and tables)."""
+    return sorted(set(re.findall(r"\]\(([^)]+)\)", index.read_text())))
+
+
+def test_reproduce_writes_the_whole_report(default_pair, tmp_path, capsys):
     out = tmp_path / "report"
-    args = ["reproduce", "--runs", "2", "--decisions", "5", "--thresholds", "0", "0.5", "0.99",
-            "--out", str(out), "--quiet"]  # fmt: skip
+    args = ["reproduce", "--runs", "3", "--decisions", "5", "--thresholds", "0", "0.5", "0.99",
+            "--compare-likelihoods", "histogram", "gaussian-full", "--out", str(out),
+            "--quiet"]  # fmt: skip
     assert main(args) == 0
     results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
-    assert dict(results.taps.sizes) == {"strategy": 3, "threshold": 3, "run": 2, "decision": 5}
+    assert dict(results.taps.sizes) == {"strategy": 3, "threshold": 3, "run": 3, "decision": 5}
     assert list(results.strategy.values) == ["active", "weighted_prior", "weighted_posterior"]
     for name in ("angle_error_deg", "position_error_mm", "taps", "delta", "alpha",
                  "prediction_correct"):  # fmt: skip
         assert name in results
-    assert list(results.threshold.values) == [0.0, 0.5, 0.99]
     assert results.alpha.sel(strategy="active").isnull().all()
     adaptive = results.alpha.sel(strategy="weighted_prior", decision=slice(2, None))
     assert ((adaptive >= 0) & (adaptive <= 1)).all()
+
+    index = out / "index.md"
+    links = linked_files(index)
     for figure in ("fig5_errors.png", "fig6_paths.png", "fig7_weighted_prior.png",
-                   "fig8_weighted_posterior.png", "fig9_adaptation.png"):  # fmt: skip
-        assert (out / figure).read_bytes()[:4] == b"\x89PNG"
-    assert (out / "taps_to_reach.csv").exists()
-    printed = capsys.readouterr().out
-    assert "angle_error_deg" in printed and "taps to reach" in printed
+                   "fig8_weighted_posterior.png", "fig9_adaptation.png", "forest.png"):  # fmt: skip
+        assert figure in links and (out / figure).read_bytes()[:4] == b"\x89PNG"
+    tables = ["table1", "table2", "table3", "table4", "omnibus", "likelihoods", "taps_to_reach",
+              "bayes_angle_error_deg", "games_howell_position_error_mm"]  # fmt: skip
+    for table in tables:
+        assert f"{table}.csv" in links and (out / f"{table}.md").stat().st_size > 0
+    for link in links:
+        assert (out / link).stat().st_size > 0, link
+    text = index.read_text()
+    assert "Table 2: one-way ANOVA, active vs weighted_prior" in text
+    assert "Table 4: one-way ANOVA, weighted_prior vs weighted_posterior" in text
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["configuration"]["runs"] == 3 and manifest["seeds"]["experiment"] == 0
+    assert {"experiment", "likelihoods", "report"} <= set(manifest["timings_s"])
+    assert manifest["versions"]["numpyro"] and manifest["command"].startswith("palpate")
+    assert list(pd.read_csv(out / "likelihoods.csv").likelihood) == ["histogram", "gaussian-full"]
+    assert "angle_error_deg" in capsys.readouterr().out
+
+    # palpate report rebuilds it from the saved results, likelihood table included
+    again = tmp_path / "again"
+    assert main(["report", str(out / "results.nc"), "--out", str(again)]) == 0
+    assert linked_files(again / "index.md") == links
+    rebuilt, original = (pd.read_csv(d / "table2.csv") for d in (again, out))
+    pd.testing.assert_frame_equal(rebuilt, original)
+
+
+def test_report_refuses_what_is_not_results(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "missing.nc"), "--out", str(tmp_path)]) == 2
+    assert "no results file" in capsys.readouterr().err
+    xr.Dataset({"x": ("a", [1.0])}).to_netcdf(tmp_path / "other.nc", engine="h5netcdf")
+    assert main(["report", str(tmp_path / "other.nc"), "--out", str(tmp_path)]) == 2
+    assert "does not hold experiment results" in capsys.readouterr().err
 
 
 def test_reproduce_takes_strategies_with_commas_and_the_adaptation_modes(default_pair, tmp_path):
     out = tmp_path / "report"
     args = ["reproduce", "--runs", "1", "--decisions", "4", "--thresholds", "0.9",
             "--strategies", "active,weighted_posterior", "--forward", "paper", "--confidence",
-            "dbn", "--out", str(out), "--quiet"]  # fmt: skip
+            "dbn", "--compare-likelihoods", "--out", str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
     results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
     assert list(results.strategy.values) == ["active", "weighted_posterior"]
     assert (results.attrs["forward"], results.attrs["confidence"]) == ("paper", "dbn")
     assert not (out / "fig7_weighted_prior.png").exists()
     assert (out / "fig8_weighted_posterior.png").exists()
+    assert not (out / "likelihoods.csv").exists()
+    note = "One run is too few for the statistics"
+    assert note in (out / "index.md").read_text()
 
 
 def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):

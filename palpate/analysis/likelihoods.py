@@ -37,8 +37,9 @@ def compare_likelihoods(
     Returns:
         one row per likelihood: ``fit_s``; ``held_out_log_lik``, the mean log-density per count
         of each sample and taxel at the tap's true class (nats); and the mean absolute one-tap
-        errors of the MAP estimate from a uniform prior, ``angle_error_deg`` and
-        ``position_error_mm``.
+        errors of the MAP estimate from a uniform prior (its decision performance),
+        ``angle_error_deg`` and
+        ``position_error_mm``; each with its standard error over test taps (``*_se``).
     """
     validate(test, classes, source="test dataset")
     taps = test["taps"].values.reshape(-1, N_SAMPLES, N_TAXELS)
@@ -70,10 +71,17 @@ def compare_likelihoods(
             "likelihood": getattr(likelihood, "name", type(likelihood).__name__),
             "fit_s": fit_s,
             "held_out_log_lik": float(per_value.mean() + likelihood.log_density_offset(params)),
+            "held_out_log_lik_se": _standard_error(per_value),
             "angle_error_deg": float(angle_deg.mean()),
+            "angle_error_deg_se": _standard_error(angle_deg),
             "position_error_mm": float(position_mm.mean()),
+            "position_error_mm_se": _standard_error(position_mm),
         })  # fmt: skip
     return pd.DataFrame(rows).set_index("likelihood")
+
+
+def _standard_error(x) -> float:
+    return float(np.std(x, ddof=1) / np.sqrt(len(x)))
 
 
 def write_comparison(table: pd.DataFrame, out_dir, stem: str = "likelihoods") -> list[Path]:

@@ -29,8 +29,9 @@ def test_comparison_matches_a_direct_computation(small_pair):
     likelihoods = [HistogramLikelihood(), GaussianLikelihood(covariance="full")]
     table = compare_likelihoods(train, test, likelihoods, SMALL, batch=7, progress=False)
     assert list(table.index) == ["histogram", "gaussian-full"]
-    assert list(table.columns) == ["fit_s", "held_out_log_lik", "angle_error_deg",
-                                   "position_error_mm"]  # fmt: skip
+    assert list(table.columns) == ["fit_s", "held_out_log_lik", "held_out_log_lik_se",
+                                   "angle_error_deg", "angle_error_deg_se", "position_error_mm",
+                                   "position_error_mm_se"]  # fmt: skip
 
     histogram = likelihoods[0]
     params = histogram.fit(train, SMALL)
@@ -39,6 +40,10 @@ def test_comparison_matches_a_direct_computation(small_pair):
     at_truth = np.take_along_axis(log_lik, np.asarray(truth)[..., None], -1)
     expected = at_truth.mean() - np.log(np.asarray(params.width)).mean()
     assert table.loc["histogram", "held_out_log_lik"] == pytest.approx(expected, rel=1e-5)
+    per_tap = at_truth.ravel() / (100 * 12 * histogram.scale)
+    assert table.loc["histogram", "held_out_log_lik_se"] == pytest.approx(
+        per_tap.std(ddof=1) / np.sqrt(per_tap.size), rel=1e-4
+    )
     grid = np.exp(log_lik - log_lik.max(-1, keepdims=True)).reshape(8, 12, 8, 6)
     angle_hat, position_hat = grid.sum(-1).argmax(-1), grid.sum(-2).argmax(-1)
     d = np.abs(angle_hat - np.arange(8)[:, None])
@@ -46,6 +51,10 @@ def test_comparison_matches_a_direct_computation(small_pair):
     position_error = (np.abs(position_hat - np.arange(12) // 2) * 3.0).mean()
     assert table.loc["histogram", "angle_error_deg"] == pytest.approx(angle_error)
     assert table.loc["histogram", "position_error_mm"] == pytest.approx(position_error)
+    errors = np.minimum(d, 8 - d) * 45.0
+    assert table.loc["histogram", "angle_error_deg_se"] == pytest.approx(
+        errors.std(ddof=1) / np.sqrt(errors.size)
+    )
     # the full covariance sees the joint pattern of the taxels: a better held-out fit
     assert (
         table.loc["gaussian-full", "held_out_log_lik"] > table.loc["histogram", "held_out_log_lik"]

@@ -1,0 +1,260 @@
+"""The paper's statistics (Table 1, one-way ANOVA in Tables 2-4) and what they lack.
+
+Every function takes a tidy DataFrame (one row per observation, a group column and value
+columns) or an experiment's results Dataset, which `tidy_errors` turns into one. The unit of
+observation matters: the decisions of a run are not independent (a run that loses the contour
+errs for many decisions), so the default unit is the run, its mean error at one threshold.
+
+The errors are skewed and their variances differ between strategies, which one-way ANOVA
+assumes away, so beside it: Welch's ANOVA, Kruskal-Wallis, Tukey HSD and Games-Howell pairwise
+tests, and effect sizes with confidence intervals.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+from scipy import stats
+
+__all__ = [
+    "ERRORS",
+    "PAPER_ALPHA",
+    "AnovaResult",
+    "anova_oneway",
+    "cohens_d",
+    "describe",
+    "eta_squared",
+    "games_howell",
+    "kruskal",
+    "pairwise_anova",
+    "tidy_errors",
+    "tukey_hsd",
+    "welch_anova",
+]
+
+ERRORS = ("angle_error_deg", "position_error_mm")
+PAPER_ALPHA = 0.001  # the paper's significance level
+
+
+def tidy_errors(results: xr.Dataset, unit: str = "run", thresholds=None) -> pd.DataFrame:
+    """Per-observation errors of an experiment: one row per strategy, threshold, run (and
+    decision, if ``unit`` is ``"decision"``), with columns `ERRORS`. ``unit="run"`` averages a
+    run's decisions. ``thresholds`` selects thresholds (all by default, as the paper pools)."""
+    if unit not in ("run", "decision"):
+        raise ValueError(f"unit must be 'run' or 'decision', got {unit!r}")
+    missing = [name for name in ERRORS if name not in results]
+    if missing:
+        raise ValueError(f"results lack {missing}")
+    errors = results[list(ERRORS)]
+    if thresholds is not None:
+        errors = errors.sel(threshold=list(np.atleast_1d(thresholds)))
+    if unit == "run":
+        errors = errors.mean("decision")
+    return errors.to_dataframe().reset_index()
+
+
+def _frame(data, value: str, group: str, min_size: int = 2) -> pd.DataFrame:
+    """``data`` as a DataFrame with ``value`` and ``group`` checked: every group has at least
+    ``min_size`` observations and no value is NaN."""
+    frame = tidy_errors(data) if isinstance(data, xr.Dataset) else data
+    for column in (value, group):
+        if column not in frame:
+            raise ValueError(f"no column {column!r}; the data have {list(frame.columns)}")
+    nan = frame[value].isna()
+    if nan.any():
+        raise ValueError(f"{value} has {int(nan.sum())} NaN values; drop or fill them first")
+    sizes = frame.groupby(group, sort=False)[value].size()
+    small = sizes[sizes < min_size]
+    if len(small):
+        raise ValueError(
+            f"every {group} needs at least {min_size} observations of {value}; "
+            f"{dict(small)} have fewer"
+        )
+    return frame
+
+
+def _groups(frame, value, group, names=None):
+    """``{name: values}`` in order of appearance, or of ``names``."""
+    present = list(dict.fromkeys(frame[group]))
+    names = present if names is None else list(names)
+    unknown = [n for n in names if n not in present]
+    if unknown:
+        raise ValueError(f"unknown {group} {unknown}; the data have {present}")
+    return {n: frame.loc[frame[group] == n, value].to_numpy(float) for n in names}
+
+
+def describe(data, values=ERRORS, group: str = "strategy") -> pd.DataFrame:
+    """The paper's Table 1: mean, standard deviation, median, minimum and maximum of each value
+    for each group (columns: group, value)."""
+    frame = data if not isinstance(data, xr.Dataset) else tidy_errors(data)
+    for value in values:
+        _frame(frame, value, group, min_size=1)
+    table = frame.groupby(group, sort=False)[list(values)].agg(
+        ["mean", "std", "median", "min", "max"]
+    )
+    table = table.stack(0, future_stack=True).rename_axis([group, "value"]).T
+    return table.rename_axis("statistic")
+
+
+class AnovaResult(NamedTuple):
+    """A one-way ANOVA: degrees of freedom, mean squares between groups (the paper's MSC) and
+    within (its MSE), the F statistic and its p-value."""
+
+    df_between: float
+    df_within: float
+    ms_between: float
+    ms_within: float
+    f: float
+    p: float
+
+
+def anova_oneway(data, value: str, group: str = "strategy", groups=None) -> AnovaResult:
+    """One-way ANOVA of ``value`` by ``group`` (restricted to ``groups`` if given), by OLS and
+    statsmodels' ``anova_lm``."""
+    import statsmodels.api as sm
+    from statsmodels.formula.api import ols
+
+    frame = _frame(data, value, group)
+    if groups is not None:
+        _groups(frame, value, group, groups)
+        frame = frame[frame[group].isin(list(groups))]
+    if frame[group].nunique() < 2:
+        raise ValueError(f"ANOVA needs at least 2 groups of {group}")
+    model_frame = pd.DataFrame({"y": frame[value].to_numpy(float),
+                                "g": frame[group].astype(str).to_numpy()})  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):  # no variance within: NaN
+        table = sm.stats.anova_lm(ols("y ~ C(g)", data=model_frame).fit())
+    between, within = table.iloc[0], table.iloc[1]
+    return AnovaResult(float(between.df), float(within.df), float(between.mean_sq),
+                       float(within.mean_sq), float(between.F),
+                       float(between["PR(>F)"]))  # fmt: skip
+
+
+def _pairs(frame, group, pairs):
+    names = list(dict.fromkeys(frame[group]))
+    return list(itertools.combinations(names, 2)) if pairs is None else [tuple(p) for p in pairs]
+
+
+def pairwise_anova(data, values=ERRORS, group: str = "strategy", pairs=None,
+                   alpha: float = PAPER_ALPHA) -> pd.DataFrame:  # fmt: skip
+    """The paper's Tables 2-4: a one-way ANOVA for each pair of groups (all pairs by default)
+    and value, with MSC/MSE, F, p and the decision at ``alpha``."""
+    frame = data if not isinstance(data, xr.Dataset) else tidy_errors(data)
+    rows = []
+    for a, b in _pairs(frame, group, pairs):
+        for value in values:
+            r = anova_oneway(frame, value, group, groups=(a, b))
+            decision = ("undefined (no variance)" if np.isnan(r.p)
+                        else "reject H0" if r.p < alpha else "fail to reject H0")  # fmt: skip
+            rows.append({"pair": f"{a} vs {b}", "value": value, "msc": r.ms_between,
+                         "mse": r.ms_within, "f": r.f, "p": r.p, "alpha": alpha,
+                         "decision": decision})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def welch_anova(data, value: str, group: str = "strategy") -> AnovaResult:
+    """Welch's one-way ANOVA, which does not assume equal variances (statsmodels); the mean
+    squares are NaN (Welch's F is not their ratio)."""
+    from statsmodels.stats.oneway import anova_oneway as oneway
+
+    frame = _frame(data, value, group)
+    samples = list(_groups(frame, value, group).values())
+    if len(samples) < 2:
+        raise ValueError(f"ANOVA needs at least 2 groups of {group}")
+    with np.errstate(divide="ignore", invalid="ignore"):  # a group without variance: NaN
+        r = oneway(samples, use_var="unequal")
+    return AnovaResult(float(r.df_num), float(r.df_denom), np.nan, np.nan, float(r.statistic),
+                       float(r.pvalue))  # fmt: skip
+
+
+def kruskal(data, value: str, group: str = "strategy") -> tuple[float, float]:
+    """Kruskal-Wallis H test (ties corrected): ``(H, p)``."""
+    frame = _frame(data, value, group)
+    samples = list(_groups(frame, value, group).values())
+    if len(samples) < 2:
+        raise ValueError(f"Kruskal-Wallis needs at least 2 groups of {group}")
+    with np.errstate(divide="ignore", invalid="ignore"):  # all values tied: NaN
+        result = stats.kruskal(*samples)
+    return float(result.statistic), float(result.pvalue)
+
+
+def tukey_hsd(data, value: str, group: str = "strategy", alpha: float = 0.05) -> pd.DataFrame:
+    """Tukey's HSD for every pair (statsmodels): mean difference (second minus first), adjusted
+    p, simultaneous confidence interval and whether it rejects at ``alpha``."""
+    from statsmodels.stats.multicomp import pairwise_tukeyhsd
+
+    frame = _frame(data, value, group)
+    with np.errstate(divide="ignore", invalid="ignore"):  # groups without variance: NaN
+        r = pairwise_tukeyhsd(frame[value].to_numpy(float),
+                              frame[group].astype(str).to_numpy(), alpha=alpha)  # fmt: skip
+    table = pd.DataFrame(r.summary().data[1:], columns=r.summary().data[0])
+    return table.rename(columns={"group1": "a", "group2": "b", "meandiff": "difference",
+                                 "p-adj": "p", "lower": "low", "upper": "high"})  # fmt: skip
+
+
+def games_howell(data, value: str, group: str = "strategy", alpha: float = 0.05) -> pd.DataFrame:
+    """Games-Howell pairwise tests: Tukey's studentized range with Welch's standard errors and
+    degrees of freedom, for unequal variances and sizes.
+
+    Returns:
+        one row per pair: ``difference`` (b - a), its standard error, ``t``, ``df``, ``p`` and a
+        simultaneous ``low``-``high`` interval at ``1 - alpha``.
+    """
+    frame = _frame(data, value, group)
+    samples = _groups(frame, value, group)
+    k = len(samples)
+    rows = []
+    for a, b in itertools.combinations(samples, 2):
+        x, y = samples[a], samples[b]
+        va, vb = x.var(ddof=1) / len(x), y.var(ddof=1) / len(y)
+        se = np.sqrt(va + vb)
+        difference = y.mean() - x.mean()
+        with np.errstate(divide="ignore", invalid="ignore"):  # no variance: NaN, not a warning
+            df = (va + vb) ** 2 / (va**2 / (len(x) - 1) + vb**2 / (len(y) - 1))
+            t = difference / se
+        p = float(stats.studentized_range.sf(abs(t) * np.sqrt(2), k, df))
+        half = stats.studentized_range.ppf(1 - alpha, k, df) * se / np.sqrt(2)
+        rows.append({"a": a, "b": b, "difference": difference, "standard_error": se, "t": t,
+                     "df": df, "p": p, "low": difference - half, "high": difference + half,
+                     "reject": p < alpha})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def eta_squared(data, value: str, group: str = "strategy", *, level: float = 0.95,
+                n_boot: int = 1000, seed: int = 0) -> tuple[float, float, float]:  # fmt: skip
+    """Eta squared (between-group share of the variance) and a percentile bootstrap interval at
+    ``level``, resampling within groups: ``(eta2, low, high)``."""
+    frame = _frame(data, value, group)
+    samples = list(_groups(frame, value, group).values())
+
+    def eta2(groups):
+        pooled = np.concatenate(groups)
+        between = sum(len(g) * (g.mean() - pooled.mean()) ** 2 for g in groups)
+        total = ((pooled - pooled.mean()) ** 2).sum()
+        return between / total if total > 0 else 0.0
+
+    rng = np.random.default_rng(seed)
+    boot = [eta2([rng.choice(g, len(g)) for g in samples]) for _ in range(n_boot)]
+    tail = (1 - level) / 2
+    return eta2(samples), *np.quantile(boot, [tail, 1 - tail])
+
+
+def cohens_d(data, value: str, group: str = "strategy", pairs=None,
+             level: float = 0.95) -> pd.DataFrame:  # fmt: skip
+    """Cohen's d for pairs of groups (``(mean_b - mean_a) / pooled s.d.``), with the normal
+    approximation interval of Hedges and Olkin at ``level``."""
+    frame = _frame(data, value, group)
+    z = stats.norm.ppf(0.5 + level / 2)
+    rows = []
+    for a, b in _pairs(frame, group, pairs):
+        x, y = _groups(frame, value, group, (a, b)).values()
+        n1, n2 = len(x), len(y)
+        pooled = np.sqrt(((n1 - 1) * x.var(ddof=1) + (n2 - 1) * y.var(ddof=1)) / (n1 + n2 - 2))
+        d = (y.mean() - x.mean()) / pooled if pooled > 0 else 0.0
+        se = np.sqrt((n1 + n2) / (n1 * n2) + d**2 / (2 * (n1 + n2)))
+        rows.append({"a": a, "b": b, "d": d, "low": d - z * se, "high": d + z * se})
+    return pd.DataFrame(rows)

@@ -1,0 +1,130 @@
+"""iCub skin CAN frames: decoding them into 12-taxel samples, and encoding samples into them.
+
+A fingertip is one skin triangle. Its 11-bit id is ``(message_class << 8) | (board << 4) |
+triangle``, class 3 (periodic analog sensor, classic firmware) or 4 (periodic skin). Each sample
+of 12 taxels travels in two frames: a head, ``data[0] = 0x40``, ``data[1:8]`` = taxels 0-6, DLC 8;
+then a tail, ``data[0] = 0xC0``, ``data[1:6]`` = taxels 7-11, DLC 6 (classic) or 8 (newer
+firmware, whose bytes 6-7 carry flags).
+
+The decoder never guesses: a frame it cannot place is dropped and counted by reason, so a
+sample is either exactly what the fingertip sent or absent.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import NamedTuple
+
+import can
+import numpy as np
+
+__all__ = ["DROP_REASONS", "Decoded", "SkinId", "decode_frames", "encode_samples"]
+
+N_TAXELS = 12
+HEAD, TAIL = 0x40, 0xC0
+DROP_REASONS = ("bad_dlc", "bad_header", "orphan_tail", "missing_tail", "duplicate",
+                "out_of_order")  # fmt: skip
+"""Why a frame was dropped: a DLC its kind never has; a first byte neither 0x40 nor 0xC0; a
+tail with no head within ``max_gap_s`` before it; a head whose tail never came in time (the next
+head came first, the gap was too long, or the stream ended); the same frame twice; a timestamp
+earlier than the last frame's. Frames carry no sequence number, so time is what ties a tail to
+its head: a tail half a sample period late may be the next sample's."""
+
+
+class SkinId(NamedTuple):
+    """Which fingertip: the board and triangle of its frames and the message classes accepted."""
+
+    board: int = 14
+    triangle: int = 0
+    classes: tuple[int, ...] = (3, 4)
+
+    def arbitration_ids(self) -> set[int]:
+        return {(c << 8) | (self.board << 4) | self.triangle for c in self.classes}
+
+
+class Decoded(NamedTuple):
+    """Attributes:
+    samples: ``[n, 12]`` uint8 raw taxel values (lower is more pressure).
+    timestamps: ``[n]`` seconds, the tail frame's.
+    dropped: frames dropped, by reason (every one of `DROP_REASONS`, zeros included).
+    """
+
+    samples: np.ndarray
+    timestamps: np.ndarray
+    dropped: dict
+
+
+def decode_frames(messages, skin: SkinId = SkinId(), max_gap_s: float = 0.01) -> Decoded:
+    """Samples from a stream of `can.Message`; frames of other ids, remote and error frames are
+    ignored, frames of the fingertip that cannot be placed are counted in ``dropped``. A tail
+    must follow its head within ``max_gap_s`` (default half the 50 Hz sample period)."""
+    ids = skin.arbitration_ids()
+    samples, stamps, dropped = [], [], Counter({reason: 0 for reason in DROP_REASONS})
+    head = None  # (timestamp, taxels 0-6, data) of a head waiting for its tail
+    last = None  # (timestamp, data) of the last frame accepted
+    for message in messages:
+        if (message.arbitration_id not in ids or message.is_extended_id
+                or message.is_remote_frame or message.is_error_frame):  # fmt: skip
+            continue
+        data = bytes(message.data[: message.dlc])
+        key = (message.timestamp, data)
+        if last is not None and key == last:
+            dropped["duplicate"] += 1
+            continue
+        if last is not None and message.timestamp < last[0]:
+            dropped["out_of_order"] += 1
+            continue
+        kind = data[0] if data else None
+        if kind == HEAD:
+            if len(data) != 8:
+                dropped["bad_dlc"] += 1
+                continue
+            if head is not None:
+                dropped["missing_tail"] += 1
+            head = (message.timestamp, data[1:8])
+        elif kind == TAIL:
+            if len(data) not in (6, 8):
+                dropped["bad_dlc"] += 1
+                continue
+            if head is not None and message.timestamp - head[0] > max_gap_s:
+                dropped["missing_tail"] += 1
+                head = None
+            if head is None:
+                dropped["orphan_tail"] += 1
+                continue
+            samples.append(head[1] + data[1:6])
+            stamps.append(message.timestamp)
+            head = None
+        else:
+            dropped["bad_dlc" if not data else "bad_header"] += 1
+            continue
+        last = key
+    if head is not None:
+        dropped["missing_tail"] += 1
+    array = np.frombuffer(b"".join(samples), np.uint8).reshape(-1, N_TAXELS)
+    return Decoded(array.copy(), np.asarray(stamps, float), dict(dropped))
+
+
+def encode_samples(samples, skin: SkinId = SkinId(), *, message_class: int = 4,
+                   tail_dlc: int = 8, start_s: float = 0.0,
+                   period_s: float = 0.02) -> list[can.Message]:  # fmt: skip
+    """The head and tail frames of ``samples`` ``[n, 12]`` (uint8), one sample every
+    ``period_s`` from ``start_s``; the tail follows its head by a hundredth of the period."""
+    samples = np.asarray(samples)
+    if samples.ndim != 2 or samples.shape[1] != N_TAXELS:
+        raise ValueError(f"samples must have shape [n, {N_TAXELS}], got {samples.shape}")
+    if samples.dtype != np.uint8:
+        raise ValueError(f"samples must be uint8 taxel values, got {samples.dtype}")
+    if tail_dlc not in (6, 8):
+        raise ValueError(f"tail_dlc must be 6 (classic) or 8 (newer firmware), got {tail_dlc}")
+    if message_class not in skin.classes:
+        raise ValueError(f"message_class {message_class} is not among {skin.classes}")
+    arbitration_id = (message_class << 8) | (skin.board << 4) | skin.triangle
+    messages = []
+    for i, sample in enumerate(samples):
+        t = start_s + i * period_s
+        tail = bytes([TAIL, *sample[7:]]) + bytes(tail_dlc - 6)
+        for stamp, data in ((t, bytes([HEAD, *sample[:7]])), (t + period_s / 100, tail)):
+            messages.append(can.Message(timestamp=stamp, arbitration_id=arbitration_id,
+                                        is_extended_id=False, data=data))  # fmt: skip
+    return messages

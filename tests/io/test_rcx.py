@@ -1,0 +1,40 @@
+import pytest
+
+from palpate.io.protocols import Workspace, WorkspaceError
+from palpate.io.rcx import RcxAxes, RcxError
+
+
+def test_moves_inside_the_workspace_are_sent_as_the_controller_expects():
+    axes = RcxAxes("rcxsim://", speed=30)
+    axes.move_to(325.0, 150.5)
+    axes.move_to(12, 0)
+    assert axes.position() == (12.0, 0.0) and axes.query_position() == (12.0, 0.0)
+    log = axes.port.emulator.log
+    assert log[:3] == ["@SERVO ON\r\n", "@?WHRXY\r\n", "@MOVE P, 325.00 150.50 0 0 0 0, S=30\r\n"]
+    assert all(len(line) <= 80 for line in log)
+    axes.close()
+    assert log[-1] == "@SERVO OFF\r\n" and not axes.port.is_open
+
+
+def test_a_move_outside_the_workspace_stops_the_axes():
+    axes = RcxAxes("rcxsim://", workspace=Workspace(x_max_mm=400.0))
+    with pytest.raises(WorkspaceError, match="x_mm=500 is outside"):
+        axes.move_to(500.0, 10.0)
+    assert axes.stopped and axes.port.emulator.log[-1] == "@SERVO OFF\r\n"
+    assert not any(line.startswith("@MOVE") for line in axes.port.emulator.log)
+    with pytest.raises(RcxError, match="stopped"):
+        axes.move_to(10.0, 10.0)
+
+
+def test_an_ng_answer_stops_the_axes_with_a_clear_error():
+    axes = RcxAxes("rcxsim://?ng=4")  # servo on, query, one move, then NG
+    axes.move_to(100.0, 100.0)
+    with pytest.raises(RcxError, match="answered NG to '@MOVE P, 200.00"):
+        axes.move_to(200.0, 100.0)
+    assert axes.stopped and not axes.port.emulator.servo
+    assert axes.position() == (100.0, 100.0)
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="speed"):
+        RcxAxes("rcxsim://", speed=80, max_speed=50)
