@@ -11,6 +11,7 @@ from importlib import metadata
 from pathlib import Path
 
 import jax
+import matplotlib.pyplot as plt
 import pandas as pd
 import xarray as xr
 
@@ -81,6 +82,7 @@ class _Writer:
 
     def figure(self, name: str, title: str, fig) -> None:
         fig.savefig(self.out / name, dpi=110)
+        plt.close(fig)  # a long session writes many reports
         self.files.append(name)
         self.sections.append(f"### {title}\n\n![{title}]({name})\n")
 
@@ -222,8 +224,6 @@ def _bayesian(w: _Writer, runs: pd.DataFrame, key, progress: bool) -> None:
                 note=f"{status}\n\n", index=False)  # fmt: skip
         fit.diagnostics.to_csv(w.out / f"bayes_diagnostics_{value}.csv")
         w.files.append(f"bayes_diagnostics_{value}.csv")
-    import matplotlib.pyplot as plt
-
     fig, axes = plt.subplots(1, len(fits), figsize=(11, 3.2), constrained_layout=True)
     for ax, (value, fit) in zip(axes, fits.items(), strict=True):
         az.plot_forest(fit.idata, var_names=["difference"], hdi_prob=0.94, combined=True,
