@@ -18,7 +18,7 @@ from typing import NamedTuple
 import can
 import numpy as np
 
-__all__ = ["DROP_REASONS", "Decoded", "SkinId", "decode_frames", "encode_samples"]
+__all__ = ["DROP_REASONS", "Decoded", "SkinId", "decode_frames", "encode_samples", "publish"]
 
 N_TAXELS = 12
 HEAD, TAIL = 0x40, 0xC0
@@ -128,3 +128,13 @@ def encode_samples(samples, skin: SkinId = SkinId(), *, message_class: int = 4,
             messages.append(can.Message(timestamp=stamp, arbitration_id=arbitration_id,
                                         is_extended_id=False, data=data))  # fmt: skip
     return messages
+
+
+def publish(bus: can.BusABC, samples, skin: SkinId = SkinId(), **encoding) -> int:
+    """Send the frames of ``samples`` ``[n, 12]`` on any python-can bus, as the fingertip would
+    (a simulated fingertip's taps, for instance); returns the number of frames sent.
+    ``encoding``: the keyword arguments of `encode_samples`."""
+    messages = encode_samples(samples, skin, **encoding)
+    for message in messages:
+        bus.send(message)
+    return len(messages)

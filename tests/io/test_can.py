@@ -105,3 +105,20 @@ def test_a_tail_too_long_after_its_head_is_not_paired_with_it():
     assert len(decoded.samples) == 0
     assert decoded.dropped["missing_tail"] == 1 and decoded.dropped["orphan_tail"] == 1
     assert len(decode_frames([h0, t1], max_gap_s=0.05).samples) == 1
+
+
+def test_a_simulated_fingertips_taps_cross_a_virtual_bus():
+    import jax
+
+    from palpate.exploration import EdgePose
+    from palpate.io import SimulatedFingertip
+    from palpate.io.can import publish
+
+    tap = np.asarray(SimulatedFingertip().tap(jax.random.PRNGKey(0), EdgePose(80.0, 0.0)))
+    with (can.Bus(interface="virtual", channel="fingertip") as sender,
+          can.Bus(interface="virtual", channel="fingertip") as receiver):  # fmt: skip
+        assert publish(sender, tap, SkinId(triangle=3)) == 200
+        received = [receiver.recv(timeout=1.0) for _ in range(200)]
+    decoded = decode_frames(received, SkinId(triangle=3))
+    np.testing.assert_array_equal(decoded.samples, tap)
+    assert sum(decoded.dropped.values()) == 0
