@@ -63,7 +63,8 @@ def shift_divergences(log_previous, log_current):
         ``[L]`` nats.
     """
     current = jnp.exp(log_current)
-    return jnp.sum(current * (log_current - _rolled(log_previous)), axis=-1)
+    terms = jnp.where(current > 0, current * (log_current - _rolled(log_previous)), 0.0)
+    return jnp.sum(terms, axis=-1)  # 0 log 0 = 0: an angle ruled out adds nothing
 
 
 def signed_shift(shift, n_angles: int):

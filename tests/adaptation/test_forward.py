@@ -45,6 +45,8 @@ def test_shift_divergences_are_kl_to_each_roll():
     p, q = np.exp(np.asarray(current)), np.exp(np.asarray(previous))
     expected = [np.sum(p * np.log(p / np.roll(q, d))) for d in range(L)]
     np.testing.assert_allclose(shift_divergences(previous, current), expected, rtol=1e-4)
+    ruled_out = current.at[0].set(-jnp.inf)  # an angle with no mass adds nothing, not NaN
+    assert np.isfinite(np.asarray(shift_divergences(previous, ruled_out))).all()
 
 
 @given(st.integers(-500, 500))
