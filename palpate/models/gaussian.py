@@ -31,10 +31,15 @@ COVARIANCES = ("diag", "full")
 
 class GaussianParams(NamedTuple):
     """Attributes: ``loc [n_angles, n_positions, 12]`` and ``scale_tril [..., 12, 12]``, the
-    Cholesky factor of each class's covariance (diagonal for ``covariance="diag"``)."""
+    Cholesky factor of each class's covariance (diagonal for ``covariance="diag"``), which the
+    numpyro emission takes; ``precision [..., 12, 12]`` and ``log_det [...]`` (the log
+    determinant of the covariance), which the fast path takes, computed once at fit time (in
+    float64) rather than at every tap."""
 
     loc: jnp.ndarray
     scale_tril: jnp.ndarray
+    precision: jnp.ndarray
+    log_det: jnp.ndarray
 
 
 class MixtureParams(NamedTuple):
@@ -81,8 +86,9 @@ class GaussianLikelihood(TapLikelihood):
         if self.covariance == "diag":
             cov = cov * np.eye(N_TAXELS)
         cov = cov + self.variance_floor * np.eye(N_TAXELS)
-        return GaussianParams(jnp.asarray(loc, jnp.float32),
-                              jnp.asarray(np.linalg.cholesky(cov), jnp.float32))  # fmt: skip
+        _, log_det = np.linalg.slogdet(cov)
+        return GaussianParams(*(jnp.asarray(a, jnp.float32) for a in (
+            loc, np.linalg.cholesky(cov), np.linalg.inv(cov), log_det)))  # fmt: skip
 
     @staticmethod
     def class_grid(params: GaussianParams) -> tuple[int, int]:
@@ -101,11 +107,8 @@ class GaussianLikelihood(TapLikelihood):
 def _gaussian_log_likelihood(params: GaussianParams, taps, scale):
     taps = taps.astype(jnp.float32)
     n = taps.shape[-2]
-    scale_tril = params.scale_tril.reshape(-1, N_TAXELS, N_TAXELS)  # [class, 12, 12]
-    eye = jnp.broadcast_to(jnp.eye(N_TAXELS), scale_tril.shape)
-    inv_tril = jax.scipy.linalg.solve_triangular(scale_tril, eye, lower=True)
-    precision = jnp.swapaxes(inv_tril, -1, -2) @ inv_tril
-    log_det = 2.0 * jnp.log(jnp.diagonal(scale_tril, axis1=-2, axis2=-1)).sum(-1)
+    precision = params.precision.reshape(-1, N_TAXELS, N_TAXELS)  # [class, 12, 12]
+    log_det = params.log_det.reshape(-1)
 
     mean = taps.mean(-2)  # [..., 12]
     centred = taps - mean[..., None, :]

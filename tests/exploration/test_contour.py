@@ -102,7 +102,7 @@ def test_bad_experiment_input_is_refused(fitted):
         run_experiment(likelihood, params, environment, strategies=["lazy"], progress=False)
     with pytest.raises(ValueError, match="n_runs"):
         run_experiment(likelihood, params, environment, n_runs=0, progress=False)
-    wrong = params._replace(loc=params.loc[:36], scale_tril=params.scale_tril[:36])
+    wrong = type(params)(*(field[:36] for field in params))
     with pytest.raises(ValueError, match="fitted for 36 x 18"):
         run_experiment(likelihood, wrong, environment, progress=False)
 
