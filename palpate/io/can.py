@@ -18,7 +18,15 @@ from typing import NamedTuple
 import can
 import numpy as np
 
-__all__ = ["DROP_REASONS", "Decoded", "SkinId", "decode_frames", "encode_samples", "publish"]
+__all__ = [
+    "DROP_REASONS",
+    "Decoded",
+    "FrameDecoder",
+    "SkinId",
+    "decode_frames",
+    "encode_samples",
+    "publish",
+]
 
 N_TAXELS = 12
 HEAD, TAIL = 0x40, 0xC0
@@ -54,55 +62,73 @@ class Decoded(NamedTuple):
     dropped: dict
 
 
+class FrameDecoder:
+    """The decoder, one frame at a time (the live fingertip feeds it as frames arrive).
+
+    ``push(message)`` returns ``(timestamp, sample [12] uint8)`` when ``message`` completes a
+    sample, else None; ``finish()`` counts a head left waiting when the stream ends. ``dropped``
+    counts frames dropped, by reason. A tail must follow its head within ``max_gap_s``
+    (default half the 50 Hz sample period).
+    """
+
+    def __init__(self, skin: SkinId = SkinId(), max_gap_s: float = 0.01):
+        self.ids, self.max_gap_s = skin.arbitration_ids(), max_gap_s
+        self.dropped = Counter({reason: 0 for reason in DROP_REASONS})
+        self._head = None  # (timestamp, taxels 0-6) of a head waiting for its tail
+        self._last = None  # (timestamp, data) of the last frame accepted
+
+    def push(self, message: can.Message):
+        if (message.arbitration_id not in self.ids or message.is_extended_id
+                or message.is_remote_frame or message.is_error_frame):  # fmt: skip
+            return None
+        data = bytes(message.data[: message.dlc])
+        key, last = (message.timestamp, data), self._last
+        if last is not None and key == last:
+            return self._drop("duplicate")
+        if last is not None and message.timestamp < last[0]:
+            return self._drop("out_of_order")
+        kind, sample = data[0] if data else None, None
+        if kind == HEAD:
+            if len(data) != 8:
+                return self._drop("bad_dlc")
+            if self._head is not None:
+                self.dropped["missing_tail"] += 1
+            self._head = (message.timestamp, data[1:8])
+        elif kind == TAIL:
+            if len(data) not in (6, 8):
+                return self._drop("bad_dlc")
+            head = self._head
+            if head is not None and message.timestamp - head[0] > self.max_gap_s:
+                self.dropped["missing_tail"] += 1
+                head = None
+            self._head = None
+            if head is None:
+                return self._drop("orphan_tail")
+            sample = (message.timestamp, np.frombuffer(head[1] + data[1:6], np.uint8))
+        else:
+            return self._drop("bad_dlc" if not data else "bad_header")
+        self._last = key
+        return sample
+
+    def finish(self) -> None:
+        if self._head is not None:
+            self.dropped["missing_tail"] += 1
+            self._head = None
+
+    def _drop(self, reason: str) -> None:
+        self.dropped[reason] += 1
+
+
 def decode_frames(messages, skin: SkinId = SkinId(), max_gap_s: float = 0.01) -> Decoded:
     """Samples from a stream of `can.Message`; frames of other ids, remote and error frames are
     ignored, frames of the fingertip that cannot be placed are counted in ``dropped``. A tail
     must follow its head within ``max_gap_s`` (default half the 50 Hz sample period)."""
-    ids = skin.arbitration_ids()
-    samples, stamps, dropped = [], [], Counter({reason: 0 for reason in DROP_REASONS})
-    head = None  # (timestamp, taxels 0-6, data) of a head waiting for its tail
-    last = None  # (timestamp, data) of the last frame accepted
-    for message in messages:
-        if (message.arbitration_id not in ids or message.is_extended_id
-                or message.is_remote_frame or message.is_error_frame):  # fmt: skip
-            continue
-        data = bytes(message.data[: message.dlc])
-        key = (message.timestamp, data)
-        if last is not None and key == last:
-            dropped["duplicate"] += 1
-            continue
-        if last is not None and message.timestamp < last[0]:
-            dropped["out_of_order"] += 1
-            continue
-        kind = data[0] if data else None
-        if kind == HEAD:
-            if len(data) != 8:
-                dropped["bad_dlc"] += 1
-                continue
-            if head is not None:
-                dropped["missing_tail"] += 1
-            head = (message.timestamp, data[1:8])
-        elif kind == TAIL:
-            if len(data) not in (6, 8):
-                dropped["bad_dlc"] += 1
-                continue
-            if head is not None and message.timestamp - head[0] > max_gap_s:
-                dropped["missing_tail"] += 1
-                head = None
-            if head is None:
-                dropped["orphan_tail"] += 1
-                continue
-            samples.append(head[1] + data[1:6])
-            stamps.append(message.timestamp)
-            head = None
-        else:
-            dropped["bad_dlc" if not data else "bad_header"] += 1
-            continue
-        last = key
-    if head is not None:
-        dropped["missing_tail"] += 1
-    array = np.frombuffer(b"".join(samples), np.uint8).reshape(-1, N_TAXELS)
-    return Decoded(array.copy(), np.asarray(stamps, float), dict(dropped))
+    decoder = FrameDecoder(skin, max_gap_s)
+    decoded = [sample for m in messages if (sample := decoder.push(m)) is not None]
+    decoder.finish()
+    stamps = np.asarray([t for t, _ in decoded], float)
+    samples = np.stack([s for _, s in decoded]) if decoded else np.empty((0, N_TAXELS), np.uint8)
+    return Decoded(samples, stamps, dict(decoder.dropped))
 
 
 def encode_samples(samples, skin: SkinId = SkinId(), *, message_class: int = 4,
