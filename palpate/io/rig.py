@@ -1,0 +1,212 @@
+"""The rig as one `Platform`: x-y axes, a z tapper and a fingertip, stopped together on any error.
+
+`RigPlatform` composes any axes (`palpate.io.rcx.RcxAxes` on the real rig, a
+`SimulatedPlatform` in simulation), any `Tapper` (`NxtTapper`, or `PublishingTapper`, which
+publishes a simulated fingertip's frames on a CAN bus) and a sensor that is told when a tap
+starts (`palpate.io.can_fingertip.CanFingertip`). It refuses a move longer than
+``max_move_mm`` (contour following never needs one; a bug or a wrong estimate might), and any
+error while moving or tapping stops the axes and the tapper before it is raised.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+import uuid
+from typing import Protocol
+
+import can
+import numpy as np
+
+from palpate.io.can import SkinId, encode_samples
+from palpate.io.can_fingertip import CanFingertip
+from palpate.io.platform import SimulatedPlatform
+from palpate.io.protocols import WorkspaceError
+
+__all__ = ["NxtTapper", "PublishingTapper", "RigPlatform", "Tapper", "simulated_rig"]
+
+
+class Tapper(Protocol):
+    """The z axis: one tap is down onto the object and back up."""
+
+    def tap(self) -> None: ...
+
+    def stop(self) -> None:
+        """Cut the motor's power, whatever its state (must not raise)."""
+        ...
+
+
+class NxtTapper:
+    """A Lego Mindstorms NXT motor as the tapper (nxt-python: ``pip install 'palpate[nxt]'``).
+
+    Args:
+        motor: anything with nxt-python's ``turn(power, degrees)`` and ``idle()``; None finds the
+            first brick (``nxt.locator.find``) and takes its motor at ``port``.
+        port: "A", "B" or "C".
+        power: motor power (1-100) of both strokes.
+        degrees: rotation of the down stroke (the up stroke turns it back).
+    """
+
+    def __init__(self, motor=None, *, port: str = "A", power: int = 30, degrees: float = 60.0):
+        if not 1 <= power <= 100:
+            raise ValueError(f"power must be in [1, 100], got {power}")
+        self.brick = None
+        if motor is None:
+            try:
+                import nxt.locator
+                import nxt.motor
+            except ImportError as error:
+                raise ImportError(
+                    "the NXT tapper needs nxt-python: pip install 'palpate[nxt]'"
+                ) from error
+            self.brick = nxt.locator.find()
+            motor = self.brick.get_motor(nxt.motor.Port[port])
+        self.motor, self.power, self.degrees = motor, power, degrees
+
+    def tap(self) -> None:
+        self.motor.turn(self.power, self.degrees)
+        self.motor.turn(-self.power, self.degrees)
+
+    def stop(self) -> None:
+        try:
+            self.motor.idle()
+        except Exception:  # noqa: BLE001 - stopping must not raise over the error that caused it
+            pass
+
+    def close(self) -> None:
+        self.stop()
+        if self.brick is not None:
+            self.brick.close()
+
+
+class PublishingTapper:
+    """A simulated tap whose frames go out on a CAN bus, as the fingertip would send them.
+
+    Args:
+        bus: any python-can bus (``virtual`` to run the rig on one machine).
+        source: ``() -> [100, 12]`` uint8, the tap at the current pose (`SimulatedPlatform.tap`).
+        skin: the ids of the frames.
+        fault_rate: the fraction of frames spoilt on purpose, half dropped and half garbled
+            (a first byte that is no header, or a cut DLC), to exercise the decoder's bookkeeping.
+        seed: the seed of the faults.
+        rest_after: samples at rest sent after the tap: the real fingertip never stops sending,
+            so a tap's window still fills when some of its samples were lost.
+        encoding: keyword arguments of `palpate.io.can.encode_samples`.
+    """
+
+    def __init__(self, bus, source, skin: SkinId = SkinId(), *, fault_rate: float = 0.0,
+                 seed: int = 0, rest_after: int = 20, **encoding):  # fmt: skip
+        if not 0.0 <= fault_rate <= 1.0:
+            raise ValueError(f"fault_rate must be in [0, 1], got {fault_rate}")
+        self.bus, self.source, self.skin, self.encoding = bus, source, skin, encoding
+        self.fault_rate, self.rng, self.rest_after = (
+            fault_rate,
+            np.random.default_rng(seed),
+            rest_after,
+        )
+        self.spoilt = 0
+
+    def tap(self) -> None:
+        tap = self.source()
+        samples = np.concatenate([tap, np.repeat(tap[-1:], self.rest_after, axis=0)])
+        frames = encode_samples(samples, self.skin, start_s=time.time(), **self.encoding)
+        for frame in frames:
+            draw = self.rng.random()
+            if draw < self.fault_rate:
+                self.spoilt += 1
+                if draw < self.fault_rate / 2:
+                    continue
+                data = bytearray(frame.data)
+                if self.rng.random() < 0.5:  # no header: the bus's CRC rules out subtler faults
+                    data[0] = int(self.rng.integers(0x40))
+                else:
+                    data = data[: int(self.rng.integers(len(data)))]
+                frame.data, frame.dlc = data, len(data)
+            self.bus.send(frame)
+
+    def stop(self) -> None:
+        pass
+
+
+class RigPlatform:
+    """A `Platform` from ``axes`` (``workspace``, ``move_to``, ``position``, optionally
+    ``emergency_stop``), a `Tapper` and a sensor with ``arm()`` and ``tap()``.
+
+    ``max_move_mm`` bounds the length of any one move (None: no bound). After an emergency stop
+    every command is refused.
+    """
+
+    def __init__(self, axes, tapper: Tapper, sensor, *, max_move_mm: float | None = 25.0):
+        self.axes, self.tapper, self.sensor, self.max_move_mm = axes, tapper, sensor, max_move_mm
+        self.workspace = axes.workspace
+        self.stopped = False
+
+    def _guarded(self, action, *args):
+        if self.stopped:
+            raise RuntimeError("the rig is stopped; check it and build a new RigPlatform")
+        try:
+            return action(*args)
+        except BaseException:  # KeyboardInterrupt included: the rig stops whatever the cause
+            self.emergency_stop()
+            raise
+
+    def move_to(self, x_mm: float, y_mm: float) -> None:
+        self._guarded(self._move, x_mm, y_mm)
+
+    def _move(self, x_mm, y_mm):
+        self.workspace.check(x_mm, y_mm)
+        length = math.dist(self.axes.position(), (float(x_mm), float(y_mm)))
+        if self.max_move_mm is not None and length > self.max_move_mm:
+            raise WorkspaceError(
+                f"a move of {length:.1f} mm to ({x_mm:.2f}, {y_mm:.2f}) is longer than "
+                f"max_move_mm={self.max_move_mm:g}"
+            )
+        self.axes.move_to(x_mm, y_mm)
+
+    def position(self) -> tuple[float, float]:
+        return self.axes.position()
+
+    def tap(self) -> np.ndarray:
+        return self._guarded(self._tap)
+
+    def _tap(self):
+        self.sensor.arm()
+        self.tapper.tap()
+        return self.sensor.tap()
+
+    def emergency_stop(self) -> None:
+        """Stop the tapper and the axes; never raises."""
+        self.stopped = True
+        self.tapper.stop()
+        stop_axes = getattr(self.axes, "emergency_stop", None)
+        if stop_axes is not None:
+            try:
+                stop_axes()
+            except Exception:  # noqa: BLE001 - RcxAxes.emergency_stop already swallows I/O errors
+                pass
+
+    def __repr__(self) -> str:
+        return f"RigPlatform(axes={self.axes!r}, tapper={self.tapper!r}, sensor={self.sensor!r})"
+
+
+@contextlib.contextmanager
+def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed: int = 0,
+                  skin: SkinId = SkinId(), listeners=(), timeout_s: float = 1.0):  # fmt: skip
+    """The whole rig on one machine, as a context manager yielding a `RigPlatform`: a
+    `SimulatedPlatform` (``key``, ``stimulus``, ``start_mm``) moves, its taps go out as CAN
+    frames on a virtual bus of their own (``fault_rate`` and ``seed``: `PublishingTapper`), and a
+    `CanFingertip` (``skin``, ``listeners``, ``timeout_s``) reads them back."""
+    channel = f"palpate-{uuid.uuid4().hex}"
+    buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
+    try:
+        world = SimulatedPlatform(key, stimulus=stimulus, start_mm=start_mm)
+        sensor = CanFingertip(buses[1], skin, listeners=listeners, timeout_s=timeout_s)
+        try:
+            tapper = PublishingTapper(buses[0], world.tap, skin, fault_rate=fault_rate, seed=seed)
+            yield RigPlatform(world, tapper, sensor)
+        finally:
+            sensor.close()
+    finally:
+        for bus in buses:
+            bus.shutdown()

@@ -1,0 +1,109 @@
+import jax
+import numpy as np
+import pytest
+
+from palpate.exploration.objects import Circle
+from palpate.io.can_fingertip import SensorTimeout
+from palpate.io.protocols import WorkspaceError
+from palpate.io.rcx import RcxAxes
+from palpate.io.rig import NxtTapper, RigPlatform, simulated_rig
+
+
+class FakeMotor:
+    def __init__(self):
+        self.calls = []
+
+    def turn(self, power, degrees):
+        self.calls.append(("turn", power, degrees))
+
+    def idle(self):
+        self.calls.append(("idle",))
+
+
+class FakeSensor:
+    def __init__(self, fail=False):
+        self.fail, self.armed = fail, 0
+
+    def arm(self):
+        self.armed += 1
+
+    def tap(self, key=None, pose=None):
+        if self.fail:
+            raise SensorTimeout("no frame")
+        return np.zeros((100, 12), np.uint8)
+
+
+def _rig(sensor=None, **kwargs):
+    axes = RcxAxes("rcxsim://", speed=20)
+    return RigPlatform(axes, NxtTapper(FakeMotor(), power=40, degrees=90),
+                       sensor or FakeSensor(), **kwargs)  # fmt: skip
+
+
+def test_the_rig_moves_arms_and_taps_in_order():
+    rig = _rig()
+    rig.move_to(10.0, 20.0)
+    assert rig.tap().shape == (100, 12) and rig.sensor.armed == 1
+    assert rig.tapper.motor.calls == [("turn", 40, 90), ("turn", -40, 90)]
+    assert rig.axes.port.emulator.log[-1] == "@MOVE P, 10.00 20.00 0 0 0 0, S=20\r\n"
+    assert rig.position() == (10.0, 20.0)
+
+
+def test_a_move_outside_the_workspace_or_too_long_stops_everything():
+    rig = _rig()
+    with pytest.raises(WorkspaceError, match="y_mm=400 is outside"):
+        rig.move_to(10.0, 400.0)
+    assert rig.stopped and rig.axes.stopped and rig.tapper.motor.calls == [("idle",)]
+    assert not rig.axes.port.emulator.servo
+    with pytest.raises(RuntimeError, match="the rig is stopped"):
+        rig.tap()
+
+    rig = _rig(max_move_mm=5.0)
+    rig.move_to(3.0, 4.0)  # 5 mm from the origin: allowed
+    with pytest.raises(WorkspaceError, match="move of 10.0 mm .* longer than max_move_mm=5"):
+        rig.move_to(3.0, 14.0)
+    assert rig.axes.stopped and rig.position() == (3.0, 4.0)
+
+
+def test_an_ng_answer_or_a_sensor_timeout_stops_everything():
+    rig = RigPlatform(RcxAxes("rcxsim://?ng=3"), NxtTapper(FakeMotor()), FakeSensor())
+    with pytest.raises(RuntimeError, match="answered NG"):
+        rig.move_to(1.0, 1.0)
+    assert rig.stopped and rig.tapper.motor.calls == [("idle",)]
+
+    rig = _rig(FakeSensor(fail=True))
+    with pytest.raises(SensorTimeout):
+        rig.tap()
+    assert rig.stopped and rig.axes.stopped and rig.tapper.motor.calls[-1] == ("idle",)
+
+
+def test_the_nxt_tapper_refuses_a_power_out_of_range():
+    with pytest.raises(ValueError, match="power"):
+        NxtTapper(FakeMotor(), power=0)
+
+
+def test_without_nxt_python_the_tapper_says_what_to_install():
+    try:
+        import nxt  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match=r"pip install 'palpate\[nxt\]'"):
+            NxtTapper()
+    else:
+        pytest.skip("nxt-python is installed")
+
+
+def test_the_simulated_rig_reads_back_the_taps_it_publishes():
+    circle = Circle()
+    key = jax.random.PRNGKey(3)
+    with simulated_rig(key, start_mm=circle.point(30.0, 0.0), stimulus=circle) as rig:
+        taps = [rig.tap() for _ in range(3)]
+        rig.move_to(*circle.point(30.0, 2.0))
+        taps.append(rig.tap())
+        assert sum(rig.sensor.dropped.values()) == 0 and rig.tapper.spoilt == 0
+    # the same taps as the simulated platform gives directly, byte for byte
+    from palpate.io.platform import SimulatedPlatform
+
+    world = SimulatedPlatform(key, stimulus=circle, start_mm=circle.point(30.0, 0.0))
+    direct = [world.tap() for _ in range(3)]
+    world.move_to(*circle.point(30.0, 2.0))
+    direct.append(world.tap())
+    np.testing.assert_array_equal(np.stack(taps), np.stack(direct))
