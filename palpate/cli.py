@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -137,6 +138,144 @@ def _report(args) -> None:
     print(f"wrote {index}")
 
 
+def _fitted(name: str, params_path: str | None):
+    """The likelihood ``name`` and its parameters: from ``params_path`` (written by ``palpate
+    likelihood fit``) if given, else fitted to the built-in training set."""
+    from palpate.io import datasets
+    from palpate.models import likelihood_named
+    from palpate.models.params import load_params
+
+    if params_path is None:
+        likelihood = likelihood_named(name)
+        return likelihood, likelihood.fit(datasets.default("train", progress=False))
+    likelihood, params = load_params(params_path)
+    if likelihood.name != name:
+        raise ValueError(f"{params_path} holds {likelihood.name} parameters, not {name}")
+    return likelihood, params
+
+
+def _likelihood_fit(args) -> None:
+    from palpate.io import datasets
+    from palpate.models import likelihood_named
+    from palpate.models.params import save_params
+
+    likelihood = likelihood_named(args.likelihood)
+    train = datasets.load(args.train) if args.train else datasets.default("train")
+    print(f"wrote {save_params(args.out, likelihood, likelihood.fit(train))}")
+
+
+def _perception(config: dict):
+    from palpate.adaptation import strategy_named
+    from palpate.io.live import LivePerception
+
+    likelihood, params = _fitted(config["likelihood"], config["params"])
+    strategy = strategy_named(config["strategy"], config["forward"], config["confidence"])
+    perception = LivePerception(likelihood, params, strategy, threshold=config["threshold"],
+                                max_taps=config["max_taps"])  # fmt: skip
+    perception.warm_up()
+    return perception
+
+
+def _print_decision(decision, truth=None) -> None:
+    line = (f"decision {decision.index:3d}: edge at {decision.angle_deg:5.1f} deg, "
+            f"{decision.position_mm:4.1f} mm, {decision.taps} tap{'s' * (decision.taps > 1)}"
+            f"{'' if decision.decided else ' (max taps)'}")  # fmt: skip
+    if truth is not None:
+        line += f", true {truth:5.1f} deg"
+    if decision.latency_ms == decision.latency_ms:  # not NaN
+        line += f", {decision.latency_ms:.1f} ms"
+    print(line, flush=True)
+
+
+def _live(args) -> None:
+    import jax
+
+    from palpate.exploration.objects import Circle
+    from palpate.io.can import SkinId
+    from palpate.io.live import Session, run_live
+    from palpate.io.rig import simulated_rig
+
+    if not args.simulate and not (args.interface and args.channel and args.rcx):
+        raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
+    skin = SkinId(args.board, args.triangle)
+    config = {name: getattr(args, name) for name in ("likelihood", "params", "strategy",
+              "forward", "confidence", "threshold", "max_taps", "decisions", "simulate",
+              "interface", "channel", "rcx", "faults", "seed")}  # fmt: skip
+    config.update(skin=list(skin), command="palpate " + " ".join(sys.argv[1:]))
+    perception = _perception(config)
+    directory = Path(args.session or f"sessions/{time.strftime('%Y%m%d-%H%M%S')}")
+    session = Session(directory, config)
+    print(f"recording the session in {directory}", flush=True)
+    try:
+        with contextlib.ExitStack() as stack:
+            if args.simulate:
+                circle = Circle()
+                rig = stack.enter_context(simulated_rig(
+                    jax.random.PRNGKey(args.seed), start_mm=circle.point(0.0, 0.0),
+                    stimulus=circle, fault_rate=args.faults, seed=args.seed, skin=skin,
+                    listeners=[session.frames],
+                ))  # fmt: skip
+            else:
+                rig = stack.enter_context(_real_rig(args, skin, session))
+
+            def show(decision):
+                truth = None
+                if args.simulate:
+                    pose = rig.axes.stimulus.edge_pose(decision.x_mm, decision.y_mm)
+                    truth = float(pose.angle_deg)
+                _print_decision(decision, truth)
+
+            try:
+                run_live(rig, perception, n_decisions=args.decisions, session=session,
+                         on_decision=show)  # fmt: skip
+            except BaseException:
+                rig.emergency_stop()  # whatever failed: inference, the disk, an interrupt
+                raise
+            dropped = {k: v for k, v in rig.sensor.dropped.items() if v}
+    except BaseException as error:
+        session.close(error)
+        raise
+    session.close()
+    print(f"frames dropped: {dropped or 'none'}; wrote {directory}")
+
+
+@contextlib.contextmanager
+def _real_rig(args, skin, session):
+    import can
+
+    from palpate.io.can_fingertip import CanFingertip
+    from palpate.io.rcx import RcxAxes
+    from palpate.io.rig import NxtTapper, RigPlatform
+
+    axes = RcxAxes(args.rcx)
+    try:
+        tapper = NxtTapper(port=args.nxt_port)
+        with can.Bus(interface=args.interface, channel=args.channel) as bus:
+            sensor = CanFingertip(bus, skin, listeners=[session.frames])
+            try:
+                yield RigPlatform(axes, tapper, sensor)
+            finally:
+                sensor.close()
+                tapper.close()
+    finally:
+        axes.close()
+
+
+def _replay(args) -> None:
+    from palpate.io.live import read_session, replay
+
+    recording = read_session(args.session)
+    config = dict(recording.config)
+    chosen = ("likelihood", "params", "strategy", "forward", "confidence", "threshold")
+    config.update({name: getattr(args, name) for name in chosen if getattr(args, name) is not None})
+    print(f"{len(recording.taps)} taps, {len(recording.decisions)} decisions recorded; the "
+          f"session {recording.status or 'was cut short (no end recorded)'}")  # fmt: skip
+    decisions, left = replay(recording, _perception(config), on_decision=_print_decision)
+    same = sum(d.angle_deg == r["angle_deg"] and d.taps == r["taps"]
+               for d, r in zip(decisions, recording.decisions, strict=False))  # fmt: skip
+    print(f"{len(decisions)} decisions replayed, {same} as recorded; {left} taps left over")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="palpate", description="Active and adaptive Bayesian tactile perception."
@@ -207,6 +346,33 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", required=True, help="report directory")
     report.set_defaults(run=_report)
 
+    live = commands.add_parser(
+        "live", help="online perception and contour following on the rig (or --simulate)"
+    )
+    source = live.add_argument_group("rig")
+    source.add_argument("--simulate", action="store_true",
+                        help="a simulated fingertip on a virtual bus, simulated axes")  # fmt: skip
+    source.add_argument("--interface", help="the fingertip's python-can interface (socketcan...)")
+    source.add_argument("--channel", help="its channel (can0, ...)")
+    source.add_argument("--rcx", metavar="URL", help="serial port of the RCX controller")
+    source.add_argument("--nxt-port", default="A", choices=["A", "B", "C"],
+                        help="NXT motor port of the tapper (A)")  # fmt: skip
+    source.add_argument("--board", type=int, default=14, help="skin board id (14)")
+    source.add_argument("--triangle", type=int, default=0, help="skin triangle id (0)")
+    source.add_argument("--faults", type=float, default=0.0, metavar="RATE",
+                        help="--simulate: fraction of frames spoilt on purpose (0)")  # fmt: skip
+    _add_perception_arguments(live, defaults=True)
+    live.add_argument("--decisions", type=int, default=36, help="decisions to take (36)")
+    live.add_argument("--max-taps", type=int, default=50, help="cap on taps per decision (50)")
+    live.add_argument("--session", metavar="DIR", help="where to record (sessions/<time>)")
+    live.add_argument("--seed", type=int, default=0, help="--simulate: seed of the taps (0)")
+    live.set_defaults(run=_live)
+
+    replay = commands.add_parser("replay", help="rerun online inference on a recorded session")
+    replay.add_argument("session", help="a session directory written by palpate live")
+    _add_perception_arguments(replay, defaults=False)
+    replay.set_defaults(run=_replay)
+
     dataset = commands.add_parser("dataset", help="simulate, inspect and plot tap datasets")
     actions = dataset.add_subparsers(dest="action", required=True)
 
@@ -242,14 +408,38 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", default=".", help="directory for likelihoods.csv and .json")
     compare.add_argument("--quiet", action="store_true", help="no progress bar")
     compare.set_defaults(run=_likelihood_compare)
+    fit = actions.add_parser("fit", help="fit a likelihood and save its parameters (.npz)")
+    fit.add_argument("--likelihood", default="gaussian-full", choices=sorted(LIKELIHOODS))
+    fit.add_argument("--train", help="training dataset (.nc; default: the built-in one)")
+    fit.add_argument("--out", required=True, help="parameter file to write (.npz)")
+    fit.set_defaults(run=_likelihood_fit)
     return parser
+
+
+def _add_perception_arguments(parser, defaults: bool) -> None:
+    """Perception's arguments; without defaults they fall back on a recorded session's."""
+    pick = (lambda value: value) if defaults else (lambda value: None)
+    recorded = "" if defaults else " (default: as recorded)"
+    parser.add_argument("--likelihood", default=pick("gaussian-full"), choices=sorted(LIKELIHOODS),
+                        help="likelihood" + (recorded or " (gaussian-full)"))  # fmt: skip
+    parser.add_argument("--params", metavar="FILE", default=None,
+                        help="fitted parameters (palpate likelihood fit); default: fit to the "
+                        "built-in training set" + recorded)  # fmt: skip
+    parser.add_argument("--strategy", default=pick("weighted_prior"), choices=list(STRATEGIES),
+                        help="strategy" + (recorded or " (weighted_prior)"))  # fmt: skip
+    parser.add_argument("--forward", default=pick("bayes"), choices=sorted(FORWARD_MODELS),
+                        help="their forward model" + (recorded or " (bayes)"))  # fmt: skip
+    parser.add_argument("--confidence", default=pick("paper"), choices=sorted(CONFIDENCES),
+                        help="their confidence" + (recorded or " (paper)"))  # fmt: skip
+    parser.add_argument("--threshold", type=float, default=pick(0.5), metavar="BETA",
+                        help="belief threshold" + (recorded or " (0.5)"))  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.run(args)
-    except (ValueError, FileNotFoundError) as error:
+    except (ValueError, OSError, RuntimeError, ImportError) as error:
         print(f"palpate: error: {error}", file=sys.stderr)
         return 2
     return 0

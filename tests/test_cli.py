@@ -1,12 +1,15 @@
+import importlib.util
 import json
 import re
 
 import numpy as np
 import pandas as pd
+import pytest
 import xarray as xr
 
 from palpate.cli import main
 from palpate.io import datasets
+from palpate.io.live import read_session
 
 
 def test_dataset_simulate_writes_train_and_test(simulated_dir):
@@ -130,3 +133,34 @@ def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert "thresholds must be" in capsys.readouterr().err
     assert main(["reproduce", "--strategies", "active,greedy", "--quiet", "--runs", "1"]) == 2
     assert "unknown strategy 'greedy'" in capsys.readouterr().err
+
+
+def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
+    params, session = tmp_path / "histogram.npz", tmp_path / "session"
+    assert main(["likelihood", "fit", "--likelihood", "histogram", "--out", str(params)]) == 0
+    args = ["live", "--simulate", "--decisions", "4", "--faults", "0.02", "--session",
+            str(session), "--likelihood", "histogram", "--params", str(params), "--strategy",
+            "active", "--threshold", "0.9"]  # fmt: skip
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if line.startswith("decision")]
+    assert len(lines) == 4 and all(", true " in line and line.endswith(" ms") for line in lines)
+    assert re.search(r"frames dropped: \{'bad_dlc': \d+", out)
+    assert main(["replay", str(session)]) == 0
+    assert "4 decisions replayed, 4 as recorded; 0 taps left over" in capsys.readouterr().out
+    assert main(["live", "--simulate", "--likelihood", "gaussian", "--params", str(params),
+                 "--session", str(tmp_path / "other")]) == 2  # fmt: skip
+    assert "holds histogram parameters, not gaussian" in capsys.readouterr().err
+    assert main(["live", "--interface", "virtual"]) == 2
+    assert "needs --interface, --channel and --rcx" in capsys.readouterr().err
+
+
+def test_live_on_the_real_rig_without_nxt_python_says_what_to_install(tmp_path, capsys):
+    if importlib.util.find_spec("nxt") is not None:
+        pytest.skip("nxt-python is installed: the brick would be searched for")
+    session = tmp_path / "real"
+    args = ["live", "--interface", "virtual", "--channel", "x", "--rcx", "rcxsim://",
+            "--likelihood", "histogram", "--session", str(session)]  # fmt: skip
+    assert main(args) == 2
+    assert "pip install 'palpate[nxt]'" in capsys.readouterr().err
+    assert read_session(session).status.startswith("ImportError: the NXT tapper")

@@ -21,7 +21,14 @@ from palpate.exploration.objects import EdgePose
 from palpate.inference.filtering import filter_step, map_estimate
 from palpate.models.classes import ClassSpace
 
-__all__ = ["DecisionRecord", "follow_contour", "follow_edges", "start_position"]
+__all__ = [
+    "DecisionRecord",
+    "follow_contour",
+    "follow_edges",
+    "perception_step",
+    "start_position",
+    "tangent_step",
+]
 
 
 class DecisionRecord(NamedTuple):
@@ -70,10 +77,36 @@ def start_position(key, contour, classes: ClassSpace):
     return edge + offset * _unit(normal)
 
 
+def perception_step(log_belief, belief, move, xy, log_lik, threshold, *, classes: ClassSpace,
+                    u_fix: int):  # fmt: skip
+    """One tap of active perception: the filter (shift by the last ``move``, then Bayes with
+    ``log_lik``), the decision rule (Eq. 8) and the next move (Eq. 9-10), ``u_fix -`` the most
+    probable position class along the estimated normal, none once decided.
+
+    Returns:
+        ``(log_belief, belief, move, xy, crossed)``: the posterior (log and probabilities), the
+        move in position classes, the position to tap next, whether the threshold was crossed.
+    """
+    log_belief, belief, position_probs, angle_probs = filter_step(
+        log_belief, belief, move, log_lik, classes
+    )
+    crossed = angle_probs.max() > threshold  # Eq. 8
+    angle, position = jnp.argmax(angle_probs), jnp.argmax(position_probs)  # Eq. 8-9
+    move = jnp.where(crossed, 0, u_fix - position)  # Eq. 10
+    xy = xy + move * classes.position_step_mm * _unit(angle * classes.angle_step_deg)
+    return log_belief, belief, move, xy, crossed
+
+
+def tangent_step(xy, angle_class, step_mm: float, classes: ClassSpace):
+    """The position ``step_mm`` along the tangent of an edge whose normal is ``angle_class``
+    (counter-clockwise): where contour following goes after a decision."""
+    return xy + step_mm * _unit(angle_class * classes.angle_step_deg + 90.0)
+
+
 def _perceive(key, threshold, log_prior, xy, *, pose_at, observe, classes: ClassSpace,
               max_taps: int, u_fix: int):  # fmt: skip
-    """One decision of active perception from ``xy``: tap until the largest angle marginal
-    exceeds the threshold (Eq. 8) or ``max_taps``, repositioning between taps (Eq. 9-10).
+    """One decision of active perception from ``xy``: `perception_step` at every tap until the
+    threshold is crossed or ``max_taps``.
 
     Returns:
         ``(taps, log_posterior, xy, crossed, pose)`` at the last tap.
@@ -83,14 +116,9 @@ def _perceive(key, threshold, log_prior, xy, *, pose_at, observe, classes: Class
         t, log_belief, belief, xy, move, _, pose = state
         pose = pose_at(xy)
         log_lik = observe(jax.random.fold_in(key, t), pose.angle_deg, pose.offset_mm)
-        log_belief, belief, position_probs, angle_probs = filter_step(
-            log_belief, belief, move, log_lik, classes
+        log_belief, belief, move, xy, crossed = perception_step(
+            log_belief, belief, move, xy, log_lik, threshold, classes=classes, u_fix=u_fix
         )
-        crossed = angle_probs.max() > threshold  # Eq. 8
-        angle, position = jnp.argmax(angle_probs), jnp.argmax(position_probs)  # Eq. 8-9
-        # Eq. 10: reposition towards u_fix along the estimated normal, unless decided
-        move = jnp.where(crossed, 0, u_fix - position)
-        xy = xy + move * classes.position_step_mm * _unit(angle * classes.angle_step_deg)
         return t + 1, log_belief, belief, xy, move, crossed, pose
 
     def running(state):
@@ -151,12 +179,10 @@ def follow_contour(
     """
     k_start, k_run = jax.random.split(key)
 
-    def step_along_tangent(xy, angle, _):
-        return xy + step_mm * _unit(angle * classes.angle_step_deg + 90.0)
-
     return _decisions(
         k_run, threshold, jnp.zeros(n_decisions), start_position(k_start, contour, classes),
-        pose_of=lambda _, xy: contour.edge_pose(xy[0], xy[1]), next_xy=step_along_tangent,
+        pose_of=lambda _, xy: contour.edge_pose(xy[0], xy[1]),
+        next_xy=lambda xy, angle, _: tangent_step(xy, angle, step_mm, classes),
         strategy=strategy, classes=classes, observe=observe, max_taps=max_taps, u_fix=u_fix,
     )  # fmt: skip
 

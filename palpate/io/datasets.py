@@ -1,6 +1,7 @@
 """Datasets of taps: netCDF files (h5netcdf) validated on load, and the built-in simulated pair.
 
-The format itself, and its validation, is `palpate.models.data`.
+The format itself, and its validation, is `palpate.models.data`: a collection (the grid of
+orientations and steps) or a live session's taps, each file saying which by its dims.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from palpate.io.collection import collect
 from palpate.io.fingertip import FingertipParams, SimulatedFingertip
 from palpate.io.platform import SimulatedPlatform
 from palpate.models.classes import ClassSpace
-from palpate.models.data import DatasetError, validate
+from palpate.models.data import DatasetError, kind_of, validate
 
 __all__ = ["SPLITS", "DatasetError", "default", "describe", "load", "save", "simulate", "validate"]
 
@@ -31,7 +32,7 @@ SIMULATOR_VERSION = 1
 def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> Path:
     """Validate and write ``ds`` as netCDF (h5netcdf, compressed); returns the path."""
     path = Path(path)
-    validate(ds, classes, source=f"dataset to save at {path}")
+    validate(ds, classes, source=f"dataset to save at {path}", kind=kind_of(ds))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     ds.to_netcdf(tmp, engine="h5netcdf", encoding={"taps": {"zlib": True, "complevel": 4}})
@@ -40,7 +41,8 @@ def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpa
 
 
 def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Dataset:
-    """Read and validate a dataset; `DatasetError` says exactly what is wrong."""
+    """Read and validate a dataset (a collection, or a live session's taps);
+    `DatasetError` says exactly what is wrong."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no dataset at {path}")
@@ -48,7 +50,7 @@ def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Data
         ds = xr.load_dataset(path, engine="h5netcdf")
     except OSError as error:
         raise DatasetError(f"{path} is not a netCDF/HDF5 file: {error}") from error
-    validate(ds, classes, source=str(path))
+    validate(ds, classes, source=str(path), kind=kind_of(ds))
     return ds
 
 
@@ -100,12 +102,11 @@ def describe(ds: xr.Dataset) -> str:
     """A short human-readable summary of a tap dataset."""
     taps = ds["taps"]
     rest = np.median(taps.isel(sample=slice(0, 5)).values)
-    lines = [
-        "taps: " + ", ".join(f"{d}={n}" for d, n in taps.sizes.items()) + f" ({taps.dtype})",
-        f"orientation_deg: {ds.orientation_deg.values[0]:g}..{ds.orientation_deg.values[-1]:g}",
-        f"displacement_mm: {ds.displacement_mm.values[0]:g}..{ds.displacement_mm.values[-1]:g}",
-        f"counts: min {int(taps.min())}, max {int(taps.max())}, rest (median of first samples)"
-        f" {rest:g}",
-    ]
+    lines = ["taps: " + ", ".join(f"{d}={n}" for d, n in taps.sizes.items()) + f" ({taps.dtype})"]
+    lines += [f"{name}: {float(ds[name].min()):g}..{float(ds[name].max()):g}"
+              for name in ("orientation_deg", "displacement_mm", "x_mm", "y_mm")
+              if name in ds.variables and ds[name].size]  # fmt: skip
+    lines.append(f"counts: min {int(taps.min())}, max {int(taps.max())}, rest (median of first "
+                 f"samples) {rest:g}")  # fmt: skip
     lines += [f"{k}: {v}" for k, v in ds.attrs.items()]
     return "\n".join(lines)

@@ -103,3 +103,33 @@ def test_default_is_built_once_and_cached(simulated_dir):
     # the CLI's seed-0 collection is the same data as the built-in default
     cli = datasets.load(simulated_dir / "train.nc")
     np.testing.assert_array_equal(cli["taps"], train["taps"])
+
+
+def _session(n_taps=3):
+    taps = np.full((n_taps, 100, 12), 240, np.uint8)
+    return xr.Dataset({"taps": (("tap", "sample", "taxel"), taps),
+                       "x_mm": ("tap", np.arange(n_taps, dtype=float)),
+                       "y_mm": ("tap", np.zeros(n_taps)),
+                       "decision": ("tap", np.zeros(n_taps, int))})  # fmt: skip
+
+
+def test_a_live_sessions_taps_load_as_a_session(tmp_path):
+    path = datasets.save(_session(), tmp_path / "taps.nc")
+    loaded = datasets.load(path)
+    xr.testing.assert_identical(loaded, _session())
+    assert "tap=3, sample=100, taxel=12" in datasets.describe(loaded)
+
+
+@pytest.mark.parametrize(
+    "corrupt, message",
+    [
+        (lambda ds: ds.drop_vars("decision"), "missing variable 'decision'"),
+        (lambda ds: ds.isel(sample=slice(0, 99)), "'sample' has size 99, expected 100"),
+        (lambda ds: ds.assign(taps=ds.taps.astype("int16")), "dtype int16"),
+        (lambda ds: ds.assign(x_mm=(("tap", "taxel"), np.zeros((3, 12)))), "'x_mm' has dims"),
+    ],
+)  # fmt: skip
+def test_a_bad_session_names_the_problem(tmp_path, corrupt, message):
+    path = write(corrupt(_session()), tmp_path / "bad.nc")
+    with pytest.raises(DatasetError, match=f"not a valid tap session:\n- .*{message}"):
+        datasets.load(path)

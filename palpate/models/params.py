@@ -1,0 +1,47 @@
+"""Fitted likelihood parameters in a file (``.npz``), so a live session need not refit."""
+
+from __future__ import annotations
+
+import os
+import typing
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["load_params", "save_params"]
+
+
+def save_params(path: str | os.PathLike, likelihood, params) -> Path:
+    """Write ``params`` (a NamedTuple of arrays) fitted by ``likelihood``, under its name: the
+    file is read back with the default settings of the likelihood of that name."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {f"param_{k}": np.asarray(v) for k, v in params._asdict().items()}
+    with path.open("wb") as file:
+        np.savez_compressed(file, likelihood=np.str_(likelihood.name), **arrays)
+    return path
+
+
+def load_params(path: str | os.PathLike):
+    """``(likelihood, params)`` from a file written by `save_params`; ValueError if it is not
+    one, or if its arrays are not what that likelihood's parameters hold."""
+    from palpate.models import likelihood_named
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no parameter file at {path}")
+    try:
+        with np.load(path) as arrays:
+            stored = {key: arrays[key] for key in arrays.files}
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path} is not a parameter file (.npz): {error}") from error
+    if "likelihood" not in stored:
+        raise ValueError(f"{path} names no likelihood; write it with save_params")
+    likelihood = likelihood_named(str(stored.pop("likelihood")))
+    kind = typing.get_type_hints(type(likelihood).fit)["return"]
+    fields = {key.removeprefix("param_") for key in stored}
+    if fields != set(kind._fields):
+        raise ValueError(f"{path} holds {sorted(fields)}; {likelihood.name} parameters are "
+                         f"{list(kind._fields)}")  # fmt: skip
+    return likelihood, kind(**{f: jnp.asarray(stored[f"param_{f}"]) for f in kind._fields})
