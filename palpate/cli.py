@@ -193,7 +193,7 @@ def _live(args) -> None:
     from palpate.exploration.objects import Circle
     from palpate.io.can import SkinId
     from palpate.io.live import Session, run_live
-    from palpate.io.rig import simulated_rig
+    from palpate.io.rig import real_rig, simulated_rig
 
     if not args.simulate and not (args.interface and args.channel and args.rcx):
         raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
@@ -216,7 +216,10 @@ def _live(args) -> None:
                     listeners=[session.frames],
                 ))  # fmt: skip
             else:
-                rig = stack.enter_context(_real_rig(args, skin, session))
+                rig = stack.enter_context(real_rig(
+                    args.rcx, args.interface, args.channel, skin=skin, nxt_port=args.nxt_port,
+                    speed=args.speed, listeners=[session.frames],
+                ))  # fmt: skip
 
             def show(decision):
                 truth = None
@@ -237,28 +240,6 @@ def _live(args) -> None:
         raise
     session.close()
     print(f"frames dropped: {dropped or 'none'}; wrote {directory}")
-
-
-@contextlib.contextmanager
-def _real_rig(args, skin, session):
-    import can
-
-    from palpate.io.can_fingertip import CanFingertip
-    from palpate.io.rcx import RcxAxes
-    from palpate.io.rig import NxtTapper, RigPlatform
-
-    axes = RcxAxes(args.rcx)
-    try:
-        tapper = NxtTapper(port=args.nxt_port)
-        with can.Bus(interface=args.interface, channel=args.channel) as bus:
-            sensor = CanFingertip(bus, skin, listeners=[session.frames])
-            try:
-                yield RigPlatform(axes, tapper, sensor)
-            finally:
-                sensor.close()
-                tapper.close()
-    finally:
-        axes.close()
 
 
 def _replay(args) -> None:
@@ -355,6 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument("--interface", help="the fingertip's python-can interface (socketcan...)")
     source.add_argument("--channel", help="its channel (can0, ...)")
     source.add_argument("--rcx", metavar="URL", help="serial port of the RCX controller")
+    source.add_argument("--speed", type=int, default=20, help="RCX speed, %% of its top (20)")
     source.add_argument("--nxt-port", default="A", choices=["A", "B", "C"],
                         help="NXT motor port of the tapper (A)")  # fmt: skip
     source.add_argument("--board", type=int, default=14, help="skin board id (14)")

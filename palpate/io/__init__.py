@@ -10,7 +10,7 @@ from palpate.io.live import LivePerception, Session, read_session, replay, run_l
 from palpate.io.platform import SimulatedPlatform
 from palpate.io.protocols import Platform, Sensor, Workspace, WorkspaceError
 from palpate.io.rcx import RcxAxes, RcxError
-from palpate.io.rig import NxtTapper, PublishingTapper, RigPlatform, simulated_rig
+from palpate.io.rig import NxtTapper, PublishingTapper, RigPlatform, real_rig, simulated_rig
 
 __all__ = [
     "CanFingertip",
@@ -33,6 +33,7 @@ __all__ = [
     "collect",
     "datasets",
     "read_session",
+    "real_rig",
     "replay",
     "run_live",
     "simulate_taps",

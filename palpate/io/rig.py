@@ -22,9 +22,17 @@ import numpy as np
 from palpate.io.can import SkinId, encode_samples
 from palpate.io.can_fingertip import CanFingertip
 from palpate.io.platform import SimulatedPlatform
-from palpate.io.protocols import WorkspaceError
+from palpate.io.protocols import Workspace, WorkspaceError
+from palpate.io.rcx import RcxAxes
 
-__all__ = ["NxtTapper", "PublishingTapper", "RigPlatform", "Tapper", "simulated_rig"]
+__all__ = [
+    "NxtTapper",
+    "PublishingTapper",
+    "RigPlatform",
+    "Tapper",
+    "real_rig",
+    "simulated_rig",
+]
 
 
 class Tapper(Protocol):
@@ -210,3 +218,27 @@ def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed
     finally:
         for bus in buses:
             bus.shutdown()
+
+
+@contextlib.contextmanager
+def real_rig(rcx_url: str, interface: str, channel: str, *, skin: SkinId = SkinId(),
+             nxt_port: str = "A", speed: int = 20, workspace: Workspace = Workspace(),
+             listeners=(), **bus_options):  # fmt: skip
+    """The real rig, as a context manager yielding a `RigPlatform`: `RcxAxes` on ``rcx_url``
+    (``workspace``, ``speed``), an `NxtTapper` on ``nxt_port`` and a `CanFingertip` (``skin``,
+    ``listeners``) on the python-can bus ``interface``/``channel`` (``bus_options``: bitrate,
+    ...). On exit the fingertip stops listening, the tapper idles and the servos go off."""
+    axes = RcxAxes(rcx_url, workspace, speed=speed)
+    try:
+        tapper = NxtTapper(port=nxt_port)
+        try:
+            with can.Bus(interface=interface, channel=channel, **bus_options) as bus:
+                sensor = CanFingertip(bus, skin, listeners=listeners)
+                try:
+                    yield RigPlatform(axes, tapper, sensor)
+                finally:
+                    sensor.close()
+        finally:
+            tapper.close()
+    finally:
+        axes.close()
