@@ -30,6 +30,7 @@ from palpate.models.data import N_SAMPLES, N_TAXELS
 __all__ = ["CanFingertip", "SensorTimeout"]
 
 TRIGGERS = ("platform", "onset")
+ONSET_WAIT_TAPS = 5  # an onset trigger gives up after this many taps' worth of samples at rest
 
 
 class SensorTimeout(RuntimeError):
@@ -128,10 +129,15 @@ class CanFingertip:
             if self.baseline is None:
                 self.calibrate()
             before = collections.deque(maxlen=self.pretrigger + 1)
-            while True:
+            for _ in range(ONSET_WAIT_TAPS * self.n_samples):
                 before.append(self._next_sample("contact onset"))
                 if (before[-1] < self.baseline - self.onset_counts).any():
                     break
+            else:
+                raise SensorTimeout(
+                    f"no contact onset in {ONSET_WAIT_TAPS * self.n_samples} samples: the tap "
+                    f"touched nothing (taps in air need trigger='platform')"
+                )
             first = self.n_decoded - len(before)
             samples = list(before)
             while len(samples) < self.n_samples:

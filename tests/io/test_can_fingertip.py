@@ -75,6 +75,17 @@ def test_frames_that_stop_coming_raise_a_clear_timeout(buses):
         fingertip.close()
 
 
+def test_an_onset_trigger_gives_up_on_a_tap_that_touches_nothing(buses):
+    sender, receiver = buses
+    fingertip = CanFingertip(receiver, trigger="onset", n_samples=20, pretrigger=2)
+    try:
+        publish(sender, _samples(np.random.default_rng(5), 25 + 100), start_s=time.time())
+        with pytest.raises(SensorTimeout, match="no contact onset in 100 samples"):
+            fingertip.tap()
+    finally:
+        fingertip.close()
+
+
 def test_spoilt_frames_are_counted_and_the_tap_still_fills(buses):
     sender, receiver = buses
     rng = np.random.default_rng(3)
