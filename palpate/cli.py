@@ -80,8 +80,8 @@ def _reproduce(args) -> None:
     timings, start = {}, time.perf_counter()
     train = datasets.default("train", progress=not args.quiet)
     test = datasets.default("test", progress=not args.quiet)
-    environment = DatasetEnvironment(test) if args.environment == "dataset" \
-        else SimulatedEnvironment()  # fmt: skip
+    simulated = args.environment == "simulated"
+    environment = SimulatedEnvironment() if simulated else DatasetEnvironment(test)
     params = likelihood.fit(train)
     timings["datasets_and_fit"] = round(time.perf_counter() - start, 1)
     results = run_experiment(

@@ -27,16 +27,17 @@ import pandas as pd
 import xarray as xr
 from numpyro.infer import MCMC, NUTS
 
-from palpate.analysis.statistics import _frame, _groups
+from palpate.analysis.statistics import group_values, observations
 
-__all__ = ["ROPES", "Comparison", "compare_groups", "error_model"]
+__all__ = ["ROPES", "Comparison", "compare_groups", "error_model", "import_arviz"]
 
 ROPES = {"angle_error_deg": 0.5, "position_error_mm": 0.1}
 """Default regions of practical equivalence (half-widths): a tenth of a class, 5 deg and 1 mm."""
 
 
-def _arviz():
-    with warnings.catch_warnings():  # arviz 0.x announces its 1.0 refactor on import
+def import_arviz():
+    """ArviZ, imported without the FutureWarning with which 0.x announces its 1.0 refactor."""
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         import arviz
 
@@ -92,13 +93,13 @@ def compare_groups(data, value: str, group: str = "strategy", *, key=None, rope=
     Returns:
         a `Comparison`. Check ``converged``: the report says so when it is false.
     """
-    frame = _frame(data, value, group)
+    frame = observations(data, value, group)
     if (frame[value] < 0).any():
         raise ValueError(f"{value} must be non-negative for the error model")
     rope = ROPES.get(value) if rope is None else rope
     if rope is None:
         raise ValueError(f"no default ROPE for {value!r}; pass rope=")
-    samples = _groups(frame, value, group)
+    samples = group_values(frame, value, group)
     names = list(samples)
     index = np.concatenate([np.full(len(v), i) for i, v in enumerate(samples.values())])
     y = np.concatenate(list(samples.values()))
@@ -110,7 +111,7 @@ def compare_groups(data, value: str, group: str = "strategy", *, key=None, rope=
                 progress_bar=progress)  # fmt: skip
     mcmc.run(jax.random.PRNGKey(0) if key is None else key, jnp.asarray(index),
              jnp.asarray(y, jnp.float32), len(names), centre, scale)  # fmt: skip
-    az = _arviz()
+    az = import_arviz()
     idata = az.from_numpyro(mcmc, coords={"group": names},
                             dims={"pi": ["group"], "mu": ["group"], "sigma": ["group"],
                                   "mean": ["group"]})  # fmt: skip

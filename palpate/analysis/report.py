@@ -208,7 +208,7 @@ def _extra_tests(w: _Writer, runs: pd.DataFrame) -> None:
 
 
 def _bayesian(w: _Writer, runs: pd.DataFrame, key, progress: bool) -> None:
-    az = bayes._arviz()
+    az = bayes.import_arviz()
     w.text("## Bayesian comparison\n\nA hurdle log-normal model of run-mean errors by strategy "
            "(`palpate.analysis.bayes`), NUTS; differences are of the strategies' mean errors, "
            "the second minus the first, with 94 % HDIs, the region of practical equivalence "

@@ -29,7 +29,9 @@ __all__ = [
     "describe",
     "eta_squared",
     "games_howell",
+    "group_values",
     "kruskal",
+    "observations",
     "pairwise_anova",
     "tidy_errors",
     "tukey_hsd",
@@ -57,7 +59,7 @@ def tidy_errors(results: xr.Dataset, unit: str = "run", thresholds=None) -> pd.D
     return errors.to_dataframe().reset_index()
 
 
-def _frame(data, value: str, group: str, min_size: int = 2) -> pd.DataFrame:
+def observations(data, value: str, group: str, min_size: int = 2) -> pd.DataFrame:
     """``data`` as a DataFrame with ``value`` and ``group`` checked: every group has at least
     ``min_size`` observations and no value is NaN."""
     frame = tidy_errors(data) if isinstance(data, xr.Dataset) else data
@@ -77,8 +79,9 @@ def _frame(data, value: str, group: str, min_size: int = 2) -> pd.DataFrame:
     return frame
 
 
-def _groups(frame, value, group, names=None):
-    """``{name: values}`` in order of appearance, or of ``names``."""
+def group_values(frame, value, group, names=None):
+    """``{name: values}`` of ``value`` per ``group`` of ``frame``, in order of appearance or of
+    ``names``."""
     present = list(dict.fromkeys(frame[group]))
     names = present if names is None else list(names)
     unknown = [n for n in names if n not in present]
@@ -92,7 +95,7 @@ def describe(data, values=ERRORS, group: str = "strategy") -> pd.DataFrame:
     for each group (columns: group, value)."""
     frame = data if not isinstance(data, xr.Dataset) else tidy_errors(data)
     for value in values:
-        _frame(frame, value, group, min_size=1)
+        observations(frame, value, group, min_size=1)
     table = frame.groupby(group, sort=False)[list(values)].agg(
         ["mean", "std", "median", "min", "max"]
     )
@@ -118,9 +121,9 @@ def anova_oneway(data, value: str, group: str = "strategy", groups=None) -> Anov
     import statsmodels.api as sm
     from statsmodels.formula.api import ols
 
-    frame = _frame(data, value, group)
+    frame = observations(data, value, group)
     if groups is not None:
-        _groups(frame, value, group, groups)
+        group_values(frame, value, group, groups)
         frame = frame[frame[group].isin(list(groups))]
     if frame[group].nunique() < 2:
         raise ValueError(f"ANOVA needs at least 2 groups of {group}")
@@ -161,8 +164,8 @@ def welch_anova(data, value: str, group: str = "strategy") -> AnovaResult:
     squares are NaN (Welch's F is not their ratio)."""
     from statsmodels.stats.oneway import anova_oneway as oneway
 
-    frame = _frame(data, value, group)
-    samples = list(_groups(frame, value, group).values())
+    frame = observations(data, value, group)
+    samples = list(group_values(frame, value, group).values())
     if len(samples) < 2:
         raise ValueError(f"ANOVA needs at least 2 groups of {group}")
     with np.errstate(divide="ignore", invalid="ignore"):  # a group without variance: NaN
@@ -173,8 +176,8 @@ def welch_anova(data, value: str, group: str = "strategy") -> AnovaResult:
 
 def kruskal(data, value: str, group: str = "strategy") -> tuple[float, float]:
     """Kruskal-Wallis H test (ties corrected): ``(H, p)``."""
-    frame = _frame(data, value, group)
-    samples = list(_groups(frame, value, group).values())
+    frame = observations(data, value, group)
+    samples = list(group_values(frame, value, group).values())
     if len(samples) < 2:
         raise ValueError(f"Kruskal-Wallis needs at least 2 groups of {group}")
     with np.errstate(divide="ignore", invalid="ignore"):  # all values tied: NaN
@@ -187,7 +190,7 @@ def tukey_hsd(data, value: str, group: str = "strategy", alpha: float = 0.05) ->
     p, simultaneous confidence interval and whether it rejects at ``alpha``."""
     from statsmodels.stats.multicomp import pairwise_tukeyhsd
 
-    frame = _frame(data, value, group)
+    frame = observations(data, value, group)
     with np.errstate(divide="ignore", invalid="ignore"):  # groups without variance: NaN
         r = pairwise_tukeyhsd(frame[value].to_numpy(float),
                               frame[group].astype(str).to_numpy(), alpha=alpha)  # fmt: skip
@@ -204,8 +207,8 @@ def games_howell(data, value: str, group: str = "strategy", alpha: float = 0.05)
         one row per pair: ``difference`` (b - a), its standard error, ``t``, ``df``, ``p`` and a
         simultaneous ``low``-``high`` interval at ``1 - alpha``.
     """
-    frame = _frame(data, value, group)
-    samples = _groups(frame, value, group)
+    frame = observations(data, value, group)
+    samples = group_values(frame, value, group)
     k = len(samples)
     rows = []
     for a, b in itertools.combinations(samples, 2):
@@ -228,8 +231,8 @@ def eta_squared(data, value: str, group: str = "strategy", *, level: float = 0.9
                 n_boot: int = 1000, seed: int = 0) -> tuple[float, float, float]:  # fmt: skip
     """Eta squared (between-group share of the variance) and a percentile bootstrap interval at
     ``level``, resampling within groups: ``(eta2, low, high)``."""
-    frame = _frame(data, value, group)
-    samples = list(_groups(frame, value, group).values())
+    frame = observations(data, value, group)
+    samples = list(group_values(frame, value, group).values())
 
     def eta2(groups):
         pooled = np.concatenate(groups)
@@ -247,11 +250,11 @@ def cohens_d(data, value: str, group: str = "strategy", pairs=None,
              level: float = 0.95) -> pd.DataFrame:  # fmt: skip
     """Cohen's d for pairs of groups (``(mean_b - mean_a) / pooled s.d.``), with the normal
     approximation interval of Hedges and Olkin at ``level``."""
-    frame = _frame(data, value, group)
+    frame = observations(data, value, group)
     z = stats.norm.ppf(0.5 + level / 2)
     rows = []
     for a, b in _pairs(frame, group, pairs):
-        x, y = _groups(frame, value, group, (a, b)).values()
+        x, y = group_values(frame, value, group, (a, b)).values()
         n1, n2 = len(x), len(y)
         pooled = np.sqrt(((n1 - 1) * x.var(ddof=1) + (n2 - 1) * y.var(ddof=1)) / (n1 + n2 - 2))
         d = (y.mean() - x.mean()) / pooled if pooled > 0 else 0.0
