@@ -166,12 +166,14 @@ def _likelihood_fit(args) -> None:
 
 def _perception(config: dict):
     from palpate.adaptation import strategy_named
+    from palpate.exploration import object_named
     from palpate.io.live import LivePerception
 
     likelihood, params = _fitted(config["likelihood"], config["params"])
     strategy = strategy_named(config["strategy"], config["forward"], config["confidence"])
     perception = LivePerception(likelihood, params, strategy, threshold=config["threshold"],
-                                max_taps=config["max_taps"])  # fmt: skip
+                                max_taps=config["max_taps"],
+                                contour=object_named(config.get("object", "circle")))  # fmt: skip
     perception.warm_up()
     return perception
 
@@ -190,7 +192,7 @@ def _print_decision(decision, truth=None) -> None:
 def _live(args) -> None:
     import jax
 
-    from palpate.exploration.objects import Circle
+    from palpate.exploration import object_named
     from palpate.io.can import SkinId
     from palpate.io.live import Session, run_live
     from palpate.io.rig import real_rig, simulated_rig
@@ -200,7 +202,7 @@ def _live(args) -> None:
     skin = SkinId(args.board, args.triangle)
     config = {name: getattr(args, name) for name in ("likelihood", "params", "strategy",
               "forward", "confidence", "threshold", "max_taps", "decisions", "simulate",
-              "interface", "channel", "rcx", "faults", "seed")}  # fmt: skip
+              "interface", "channel", "rcx", "faults", "seed", "object", "start")}  # fmt: skip
     config.update(skin=list(skin), command="palpate " + " ".join(sys.argv[1:]))
     perception = _perception(config)
     directory = Path(args.session or f"sessions/{time.strftime('%Y%m%d-%H%M%S')}")
@@ -209,10 +211,11 @@ def _live(args) -> None:
     try:
         with contextlib.ExitStack() as stack:
             if args.simulate:
-                circle = Circle()
+                contour = object_named(args.object)
+                start = args.start or [float(v) for v in contour.boundary(0.0)]
                 rig = stack.enter_context(simulated_rig(
-                    jax.random.PRNGKey(args.seed), start_mm=circle.point(0.0, 0.0),
-                    stimulus=circle, fault_rate=args.faults, seed=args.seed, skin=skin,
+                    jax.random.PRNGKey(args.seed), start_mm=start, stimulus=contour,
+                    fault_rate=args.faults, seed=args.seed, skin=skin,
                     listeners=[session.frames],
                 ))  # fmt: skip
             else:
@@ -220,6 +223,8 @@ def _live(args) -> None:
                     args.rcx, args.interface, args.channel, skin=skin, nxt_port=args.nxt_port,
                     speed=args.speed, listeners=[session.frames],
                 ))  # fmt: skip
+                if args.start:
+                    rig.axes.move_to(*args.start)  # a positioning move, not bound by max_move_mm
 
             def show(decision):
                 truth = None
@@ -348,6 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--max-taps", type=int, default=50, help="cap on taps per decision (50)")
     live.add_argument("--session", metavar="DIR", help="where to record (sessions/<time>)")
     live.add_argument("--seed", type=int, default=0, help="--simulate: seed of the taps (0)")
+    live.add_argument("--object", default="circle", choices=sorted(OBJECTS),
+                      help="the object on the table: simulated, and its perimeter sets the step "
+                      "along the contour (circle)")  # fmt: skip
+    live.add_argument("--start", type=float, nargs=2, metavar=("X_MM", "Y_MM"),
+                      help="where to start (default: where the rig stands; simulated: the "
+                      "object's edge at polar angle 0)")  # fmt: skip
     live.set_defaults(run=_live)
 
     replay = commands.add_parser("replay", help="rerun online inference on a recorded session")

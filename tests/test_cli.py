@@ -140,8 +140,9 @@ def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
     assert main(["likelihood", "fit", "--likelihood", "histogram", "--out", str(params)]) == 0
     args = ["live", "--simulate", "--decisions", "4", "--faults", "0.02", "--session",
             str(session), "--likelihood", "histogram", "--params", str(params), "--strategy",
-            "active", "--threshold", "0.9"]  # fmt: skip
+            "active", "--threshold", "0.9", "--object", "ellipse"]  # fmt: skip
     assert main(args) == 0
+    assert read_session(session).config["object"] == "ellipse"
     out = capsys.readouterr().out
     lines = [line for line in out.splitlines() if line.startswith("decision")]
     assert len(lines) == 4 and all(", true " in line and line.endswith(" ms") for line in lines)

@@ -72,12 +72,13 @@ class LivePerception:
     """The jitted steps of online perception with ``likelihood`` (its fitted ``params``) and a
     `palpate.adaptation.Strategy`, at belief threshold ``threshold``.
 
-    ``u_fix`` defaults to the position class of the edge, ``step_mm`` to one angle class of the
-    default circle's perimeter, as in `palpate.exploration.run_experiment`.
+    ``u_fix`` defaults to the position class of the edge, ``step_mm`` to the perimeter of
+    ``contour`` (the object followed) over the number of angle classes, as in
+    `palpate.exploration.run_experiment`.
     """
 
     def __init__(self, likelihood, params, strategy, *, threshold: float,
-                 classes: ClassSpace = ClassSpace(), max_taps: int = 50,
+                 classes: ClassSpace = ClassSpace(), max_taps: int = 50, contour=Circle(),
                  step_mm: float | None = None, u_fix: int | None = None):  # fmt: skip
         if not 0.0 <= threshold <= 1.0 or max_taps < 1:
             raise ValueError(f"need a threshold in [0, 1] and max_taps >= 1, got {threshold}, "
@@ -87,7 +88,7 @@ class LivePerception:
                                                                      strategy, classes)  # fmt: skip
         self.threshold, self.max_taps = np.float32(threshold), max_taps
         self.u_fix = int(classes.position_class_of(classes.edge_mm)) if u_fix is None else u_fix
-        self.step_mm = Circle().perimeter_mm / classes.n_angles if step_mm is None else step_mm
+        self.step_mm = contour.perimeter_mm / classes.n_angles if step_mm is None else step_mm
 
         def tap(params, log_belief, belief, move, xy, taps, threshold):
             log_lik = likelihood.log_likelihood(params, taps)
