@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import signal
 import sys
 import time
 from pathlib import Path
@@ -189,6 +190,20 @@ def _print_decision(decision, truth=None) -> None:
     print(line, flush=True)
 
 
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM raises KeyboardInterrupt meanwhile, so a kill stops the rig as Ctrl-C does."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _live(args) -> None:
     import jax
 
@@ -210,6 +225,7 @@ def _live(args) -> None:
     print(f"recording the session in {directory}", flush=True)
     try:
         with contextlib.ExitStack() as stack:
+            stack.enter_context(_sigterm_interrupts())
             if args.simulate:
                 contour = object_named(args.object)
                 start = args.start or [float(v) for v in contour.boundary(0.0)]
@@ -435,6 +451,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, RuntimeError, ImportError) as error:
         print(f"palpate: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("palpate: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

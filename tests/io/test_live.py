@@ -122,7 +122,8 @@ def test_a_session_refuses_to_overwrite_another(tmp_path):
         Session(tmp_path, {})
 
 
-def test_a_killed_live_session_can_be_replayed_and_loaded(tmp_path, default_pair):
+@pytest.mark.parametrize("kill", [signal.SIGKILL, signal.SIGTERM])
+def test_a_killed_live_session_can_be_replayed_and_loaded(tmp_path, default_pair, kill):
     directory = tmp_path / "killed"
     command = [sys.executable, "-m", "palpate.cli", "live", "--simulate", "--decisions", "1000",
                "--session", str(directory), "--likelihood", "histogram"]  # fmt: skip
@@ -138,10 +139,14 @@ def test_a_killed_live_session_can_be_replayed_and_loaded(tmp_path, default_pair
         else:
             pytest.fail(f"the session never got 5 taps: {live.communicate()[0].decode()[-2000:]}")
     finally:
-        live.send_signal(signal.SIGKILL)
+        live.send_signal(kill)
         live.wait()
     recording = read_session(directory)
-    assert recording.status is None and len(recording.taps) >= 5
+    assert len(recording.taps) >= 5
+    if kill == signal.SIGKILL:  # no time to say how it ended
+        assert recording.status is None
+    else:  # stopped as by Ctrl-C, and said so
+        assert live.returncode == 130 and recording.status == "KeyboardInterrupt: signal SIGTERM"
     stored = datasets.load(directory / "taps.nc")  # never half-written
     assert stored.sizes["tap"] - len(recording.taps) in (0, 1)  # a tap is saved, then logged
     assert stored["taps"].dtype == np.uint8 and stored.sizes["sample"] == 100
