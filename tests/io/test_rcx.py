@@ -1,4 +1,6 @@
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from palpate.io.protocols import Workspace, WorkspaceError
 from palpate.io.rcx import RcxAxes, RcxError
@@ -38,3 +40,26 @@ def test_an_ng_answer_stops_the_axes_with_a_clear_error():
 def test_bad_settings_are_refused():
     with pytest.raises(ValueError, match="speed"):
         RcxAxes("rcxsim://", speed=80, max_speed=50)
+
+
+coordinate = st.floats(-100.0, 800.0, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(coordinate, coordinate), min_size=1, max_size=8))
+def test_every_move_is_either_sent_exactly_or_stops_the_axes(targets):
+    """Random targets in and around the workspace: inside, the controller ends exactly where it
+    was sent (to its 0.01 mm resolution); the first outside stops the axes with nothing sent."""
+    axes = RcxAxes("rcxsim://")
+    for x, y in targets:
+        moves = sum(line.startswith("@MOVE") for line in axes.port.emulator.log)
+        if 0 <= x <= 650 and 0 <= y <= 300:
+            axes.move_to(x, y)
+            assert axes.query_position() == pytest.approx((x, y), abs=0.006)
+        else:
+            with pytest.raises(WorkspaceError):
+                axes.move_to(x, y)
+            assert axes.stopped and not axes.port.emulator.servo
+            assert sum(line.startswith("@MOVE") for line in axes.port.emulator.log) == moves
+            break
+    axes.close()
