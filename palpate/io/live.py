@@ -25,7 +25,7 @@ from palpate.exploration.contour import perception_step, tangent_step
 from palpate.exploration.objects import Circle
 from palpate.inference.filtering import map_estimate
 from palpate.io.can import SkinId, decode_frames
-from palpate.io.datasets import save
+from palpate.io.datasets import load, save
 from palpate.io.protocols import Workspace
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS
@@ -250,9 +250,9 @@ class Recording(NamedTuple):
 
 
 def read_session(directory) -> Recording:
-    """Read a session's record; the taps are decoded again from its frames log, and checked
-    against ``taps.nc`` where both hold them. A killed session's last line may be cut short:
-    it is ignored."""
+    """Read a session's record. The taps are decoded again from its frames log (taken from
+    ``taps.nc`` where no CAN fingertip took them) and checked against ``taps.nc``. A killed
+    session's last line may be cut short: it is ignored."""
     directory = Path(directory)
     path = directory / "session.jsonl"
     if not path.is_file():
@@ -271,22 +271,23 @@ def read_session(directory) -> Recording:
     skin = SkinId(board, triangle, tuple(classes))
     with can.LogReader(directory / config["frames"]) as frames:
         decoded = decode_frames(frames, skin)
-    samples = decoded.samples
+    saved = directory / "taps.nc"
+    stored = load(saved)["taps"].values if saved.is_file() else np.empty((0, N_SAMPLES, N_TAXELS))
     cut = []
     for event in taps:
-        first = event["first_sample"]
-        if first is None or first + N_SAMPLES > len(samples):
-            raise ValueError(f"tap {event['index']} is not in {config['frames']} "
-                             f"({len(samples)} samples decoded)")  # fmt: skip
-        cut.append(samples[first : first + N_SAMPLES])
-    cut = np.stack(cut) if cut else np.empty((0, N_SAMPLES, samples.shape[1]), np.uint8)
-    if (directory / "taps.nc").is_file():
-        from palpate.io.datasets import load
-
-        stored = load(directory / "taps.nc")["taps"].values[: len(cut)]
-        if not np.array_equal(stored, cut[: len(stored)]):
-            raise ValueError(f"the taps in {directory / 'taps.nc'} differ from those decoded "
-                             f"from {config['frames']}")  # fmt: skip
+        first, index = event["first_sample"], event["index"]
+        if first is not None:
+            tap = decoded.samples[first : first + N_SAMPLES]
+        else:  # a platform without a CAN fingertip: taps.nc is the only record
+            tap = stored[index : index + 1].reshape(-1, N_TAXELS)
+        if len(tap) < N_SAMPLES:
+            raise ValueError(f"tap {index} is neither in {config['frames']} "
+                             f"({len(decoded.samples)} samples) nor in taps.nc")  # fmt: skip
+        cut.append(tap)
+    cut = np.stack(cut) if cut else np.empty((0, N_SAMPLES, N_TAXELS), np.uint8)
+    if not np.array_equal(stored[: len(cut)], cut[: len(stored)]):
+        raise ValueError(f"the taps in {saved} differ from those decoded "
+                         f"from {config['frames']}")  # fmt: skip
     ended = [e["status"] for e in events if e["event"] == "end"]
     return Recording(
         config, cut, np.array([[e["x_mm"], e["y_mm"]] for e in taps]).reshape(-1, 2),

@@ -17,6 +17,7 @@ from palpate.exploration.contour import start_position
 from palpate.exploration.objects import Circle
 from palpate.io import datasets
 from palpate.io.live import LivePerception, Session, read_session, replay, run_live
+from palpate.io.platform import SimulatedPlatform
 from palpate.io.protocols import Workspace
 from palpate.io.rig import simulated_rig
 
@@ -114,6 +115,18 @@ def test_a_session_can_log_its_frames_as_blf(perception, tmp_path):
     recording = read_session(tmp_path)
     assert len(recording.taps) == sum(d.taps for d in decisions)
     assert sum(recording.dropped.values()) == 0
+
+
+def test_a_session_without_a_can_fingertip_replays_from_its_taps(perception, tmp_path):
+    circle = Circle()
+    platform = SimulatedPlatform(jax.random.PRNGKey(6), start_mm=circle.point(180.0, 0.0))
+    session = Session(tmp_path, {})
+    decisions = run_live(platform, perception, n_decisions=3, session=session)
+    session.close()
+    recording = read_session(tmp_path)
+    replayed, left = replay(recording, perception)
+    assert left == 0 and [d.angle_deg for d in replayed] == [d.angle_deg for d in decisions]
+    assert np.isnan(decisions[0].latency_ms)  # no frames to time it from
 
 
 def test_a_session_refuses_to_overwrite_another(tmp_path):
