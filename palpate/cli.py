@@ -269,6 +269,8 @@ def _replay(args) -> None:
     recording = read_session(args.session)
     config = dict(recording.config)
     chosen = ("likelihood", "params", "strategy", "forward", "confidence", "threshold")
+    if args.likelihood not in (None, config["likelihood"]) and args.params is None:
+        config["params"] = None  # the recorded parameters are another likelihood's
     config.update({name: getattr(args, name) for name in chosen if getattr(args, name) is not None})
     print(f"{len(recording.taps)} taps, {len(recording.decisions)} decisions recorded; the "
           f"session {recording.status or 'was cut short (no end recorded)'}")  # fmt: skip

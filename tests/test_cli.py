@@ -149,6 +149,8 @@ def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
     assert re.search(r"frames dropped: \{'bad_dlc': \d+", out)
     assert main(["replay", str(session)]) == 0
     assert "4 decisions replayed, 4 as recorded; 0 taps left over" in capsys.readouterr().out
+    assert main(["replay", str(session), "--likelihood", "gaussian-full"]) == 0  # refitted
+    assert re.search(r"\d+ decisions replayed", capsys.readouterr().out)
     assert main(["live", "--simulate", "--likelihood", "gaussian", "--params", str(params),
                  "--session", str(tmp_path / "other")]) == 2  # fmt: skip
     assert "holds histogram parameters, not gaussian" in capsys.readouterr().err

@@ -131,6 +131,8 @@ def run_live(platform, perception: LivePerception, *, n_decisions: int, session=
 
     Errors (a refused move, a timeout of the sensor) propagate: the platform has stopped itself.
     """
+    if n_decisions < 1:
+        raise ValueError(f"n_decisions must be >= 1, got {n_decisions}")
     p, sensor = perception, getattr(platform, "sensor", None)
     state, decisions = p.init(), []
     for index in range(n_decisions):

@@ -79,7 +79,7 @@ class NxtTapper:
     def stop(self) -> None:
         try:
             self.motor.idle()
-        except Exception:  # noqa: BLE001 - stopping must not raise over the error that caused it
+        except Exception:  # stopping must not raise over the error that caused it
             pass
 
     def close(self) -> None:
@@ -108,12 +108,8 @@ class PublishingTapper:
         if not 0.0 <= fault_rate <= 1.0:
             raise ValueError(f"fault_rate must be in [0, 1], got {fault_rate}")
         self.bus, self.source, self.skin, self.encoding = bus, source, skin, encoding
-        self.fault_rate, self.rng, self.rest_after = (
-            fault_rate,
-            np.random.default_rng(seed),
-            rest_after,
-        )
-        self.spoilt = 0
+        self.fault_rate, self.rest_after = fault_rate, rest_after
+        self.rng, self.spoilt = np.random.default_rng(seed), 0
 
     def tap(self) -> None:
         tap = self.source()
@@ -191,7 +187,7 @@ class RigPlatform:
         if stop_axes is not None:
             try:
                 stop_axes()
-            except Exception:  # noqa: BLE001 - RcxAxes.emergency_stop already swallows I/O errors
+            except Exception:  # an axes driver's own failure must not mask the first error
                 pass
 
     def __repr__(self) -> str:
