@@ -4,6 +4,7 @@ import pytest
 
 from palpate.exploration.objects import Circle
 from palpate.io.can_fingertip import SensorTimeout
+from palpate.io.platform import SimulatedPlatform
 from palpate.io.protocols import WorkspaceError
 from palpate.io.rcx import RcxAxes
 from palpate.io.rig import NxtTapper, RigPlatform, simulated_rig
@@ -100,8 +101,6 @@ def test_the_simulated_rig_reads_back_the_taps_it_publishes():
         taps.append(rig.tap())
         assert sum(rig.sensor.dropped.values()) == 0 and rig.tapper.spoilt == 0
     # the same taps as the simulated platform gives directly, byte for byte
-    from palpate.io.platform import SimulatedPlatform
-
     world = SimulatedPlatform(key, stimulus=circle, start_mm=circle.point(30.0, 0.0))
     direct = [world.tap() for _ in range(3)]
     world.move_to(*circle.point(30.0, 2.0))
