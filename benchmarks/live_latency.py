@@ -7,7 +7,11 @@ arrival of the tap's last frame (a listener's ``perf_counter``) to a decision:
 - palpate: `run_live` on `simulated_rig` (a `CanFingertip` decoding frame by frame as they
   arrive; one jitted step of likelihood, filter and decision rule; the strategy's conclusion);
 - straightforward: the frames of a tap buffered, then decoded at once (`decode_frames`), the
-  likelihood of every class with SciPy / NumPy, a NumPy Bayes update and angle marginal.
+  likelihood of every class with SciPy (gaussian-full) or `filter_throughput.numpy_tap`
+  (histogram), a NumPy Bayes update and angle marginal.
+
+The simulated fingertip sends a tap's frames in one burst, so both include decoding the whole
+tap after its last frame arrives; a live 50 Hz stream is decoded as it comes.
 
     python benchmarks/live_latency.py [--decisions N] [--likelihood gaussian-full|histogram]
 """
@@ -22,6 +26,7 @@ import uuid
 import can
 import jax
 import numpy as np
+from filter_throughput import numpy_tap  # the same plain histogram tap, in the same directory
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
@@ -37,46 +42,40 @@ from palpate.models import ClassSpace, likelihood_named
 CLASSES = ClassSpace()
 
 
-def numpy_log_likelihood(name, params):
-    """A tap's mean log-likelihood for every class, written the obvious way."""
+def numpy_posterior(name, params):
+    """A tap's log posterior from a flat prior, written the obvious way."""
     if name == "histogram":
         log_probs, low, width = (np.asarray(p, np.float64) for p in params)
-        flat = log_probs.reshape(CLASSES.n_classes, 12, -1)
-
-        def log_lik(tap):
-            bins = np.clip(((tap - low) // width).astype(int), 0, flat.shape[-1] - 1)
-            return flat[:, np.arange(12), bins].mean(axis=(-1, -2))  # [class, sample, taxel]
-
-        return log_lik
+        return lambda tap: numpy_tap(log_probs, low, width, tap)
     loc = np.asarray(params.loc, np.float64).reshape(-1, 12)
     tril = np.asarray(params.scale_tril, np.float64).reshape(-1, 12, 12)
     covariances = tril @ np.swapaxes(tril, -1, -2)
 
-    def log_lik(tap):
-        return np.array([multivariate_normal.logpdf(tap, m, c).mean() / 12
-                         for m, c in zip(loc, covariances, strict=True)])  # fmt: skip
+    def posterior(tap):
+        log_lik = np.array([multivariate_normal.logpdf(tap, m, c).mean() / 12
+                            for m, c in zip(loc, covariances, strict=True)])  # fmt: skip
+        return log_lik - logsumexp(log_lik)  # a flat prior cancels out
 
-    return log_lik
+    return posterior
 
 
 def straightforward(name, params, n_decisions, start):
     """Latencies (ms): buffer a tap's frames, decode them, then classify it from a flat prior."""
-    log_lik, frames = numpy_log_likelihood(name, params), queue.SimpleQueue()
+    posterior, frames = numpy_posterior(name, params), queue.SimpleQueue()
     channel = uuid.uuid4().hex
-    sender, receiver = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    sender, receiver = (can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+                        for _ in range(2))  # fmt: skip
     listener = can.Notifier(receiver, [lambda m: frames.put((time.perf_counter(), m))])
     world = SimulatedPlatform(jax.random.PRNGKey(0), start_mm=start)
     tapper = PublishingTapper(sender, world.tap, rest_after=0)
-    prior = np.full(CLASSES.n_classes, -np.log(CLASSES.n_classes))
     latencies = []
     try:
         for _ in range(n_decisions):
             tapper.tap()
             received = [frames.get(timeout=1.0) for _ in range(200)]
             tap = decode_frames(m for _, m in received).samples.astype(float)
-            joint = prior + log_lik(tap)
-            posterior = np.exp(joint - logsumexp(joint))
-            angle = posterior.reshape(CLASSES.n_angles, -1).sum(-1).argmax()
+            belief = np.exp(posterior(tap))
+            angle = belief.reshape(CLASSES.n_angles, -1).sum(-1).argmax()
             latencies.append(1e3 * (time.perf_counter() - received[-1][0]))
             assert 0 <= angle < CLASSES.n_angles
     finally:

@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import logsumexp
 
+from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassSpace
 
 __all__ = [
@@ -45,11 +46,12 @@ class ForwardState(NamedTuple):
     count: jnp.ndarray
 
 
-def _rolled(log_angle):
-    """``R[d, v] = log_angle[(v - d) mod L]``: row ``d`` is the angle belief rolled by ``d``."""
-    n = log_angle.shape[-1]
+def _rolled(values):
+    """``R[d, v] = values[(v - d) mod L]``: row ``d`` is ``values`` (an angle belief, or shift
+    probabilities) rolled by ``d``."""
+    n = values.shape[-1]
     index = (jnp.arange(n)[None, :] - jnp.arange(n)[:, None]) % n
-    return log_angle[index]
+    return values[index]
 
 
 def shift_divergences(log_previous, log_current):
@@ -162,10 +164,10 @@ def predict(log_posterior, shift_probs, classes: ClassSpace = ClassSpace()):
     Returns:
         ``[n_classes]`` log P_predict (``-inf`` where every contribution underflows).
     """
-    log_angle = logsumexp(log_posterior.reshape(classes.n_angles, classes.n_positions), -1)
+    log_angle = log_angle_marginal(log_posterior, classes)
     peak = log_angle.max()
     n = classes.n_angles
-    circulant = shift_probs[(jnp.arange(n)[:, None] - jnp.arange(n)[None, :]) % n]
+    circulant = _rolled(shift_probs).T  # [v, j] = s[v - j]
     rolled = jnp.log(circulant @ jnp.exp(log_angle - peak)) + peak  # sum_j s[v - j] p(j)
     joint = rolled[:, None] - jnp.log(classes.n_positions)
     return jnp.broadcast_to(joint, (n, classes.n_positions)).reshape(-1)

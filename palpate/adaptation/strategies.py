@@ -18,7 +18,6 @@ from typing import Any, NamedTuple, Protocol
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import logsumexp
 
 from palpate.adaptation.confidence import ConfidenceState, PaperConfidence, confidence_named
 from palpate.adaptation.forward import (
@@ -28,6 +27,7 @@ from palpate.adaptation.forward import (
     predict,
     signed_shift,
 )
+from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassSpace
 
 __all__ = [
@@ -93,10 +93,6 @@ def mix(alpha, log_p, log_q):
     return jnp.logaddexp(jnp.log(alpha) + log_p, jnp.log1p(-alpha) + log_q)
 
 
-def _log_angle(log_belief, classes: ClassSpace):
-    return logsumexp(log_belief.reshape(classes.n_angles, classes.n_positions), axis=-1)
-
-
 def _select(when, new, old):
     return jax.tree.map(lambda a, b: jnp.where(when, a, b), new, old)
 
@@ -158,14 +154,15 @@ class Weighted(NamedTuple):
 
     def conclude(self, state: WeightedState, log_posterior, classes: ClassSpace):
         ready = state.decisions >= 2
-        predicted, perceived = (_log_angle(b, classes) for b in (state.log_predict, log_posterior))
-        started = _log_angle(state.log_prior, classes)
+        predicted, perceived = (log_angle_marginal(b, classes)
+                                for b in (state.log_predict, log_posterior))  # fmt: skip
+        started = log_angle_marginal(state.log_prior, classes)
         assessed = self.confidence.assess(state.confidence, predicted, started, perceived)
         alpha = jnp.where(ready, state.confidence.alpha, 0.0)
         decision = log_posterior
         if self.weigh == "posterior":
             decision = mix(alpha, state.log_predict, log_posterior)  # Eq. 12
-        learnt = self.forward.learn(state.forward, _log_angle(state.log_posterior, classes),
+        learnt = self.forward.learn(state.forward, log_angle_marginal(state.log_posterior, classes),
                                     perceived)  # fmt: skip
         next_state = state._replace(
             log_posterior=log_posterior,

@@ -10,7 +10,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-__all__ = ["plot_adaptation", "plot_errors", "plot_paths", "plot_taxel_pressures", "tap_pressure"]
+__all__ = [
+    "adaptive_strategies",
+    "plot_adaptation",
+    "plot_errors",
+    "plot_paths",
+    "plot_taxel_pressures",
+    "tap_pressure",
+]
 
 
 def tap_pressure(taps: xr.DataArray, n_rest: int = 5) -> xr.DataArray:
@@ -88,12 +95,17 @@ def plot_errors(results: xr.Dataset, strategies=None, title: str | None = None) 
     return fig
 
 
+def adaptive_strategies(results: xr.Dataset) -> list[str]:
+    """The strategies of ``results`` that adapted at least once (an alpha that is not NaN)."""
+    adapted = results.alpha.notnull().any([d for d in results.alpha.dims if d != "strategy"])
+    return [str(s) for s in results.strategy.values[adapted.values]]
+
+
 def plot_adaptation(results: xr.Dataset) -> plt.Figure:
     """The paper's Figure 9: per adaptive strategy (a row each), the forward model's accuracy
     (the fraction of runs whose prediction was the true angle class) and the mean confidence
     alpha, against the decision, one curve per threshold."""
-    adaptive = [s for s in results.strategy.values
-                if results.alpha.sel(strategy=s).notnull().any()]  # fmt: skip
+    adaptive = adaptive_strategies(results)
     if not adaptive:
         raise ValueError("the results hold no adaptive strategy (every alpha is NaN)")
     fig, axes = plt.subplots(len(adaptive), 2, figsize=(10, 3.4 * len(adaptive)), squeeze=False,

@@ -38,8 +38,8 @@ def compare_likelihoods(
         one row per likelihood: ``fit_s``; ``held_out_log_lik``, the mean log-density per count
         of each sample and taxel at the tap's true class (nats); and the mean absolute one-tap
         errors of the MAP estimate from a uniform prior (its decision performance),
-        ``angle_error_deg`` and
-        ``position_error_mm``; each with its standard error over test taps (``*_se``).
+        ``angle_error_deg`` and ``position_error_mm``; each with its standard error over test
+        taps (``*_se``).
     """
     validate(test, classes, source="test dataset")
     taps = test["taps"].values.reshape(-1, N_SAMPLES, N_TAXELS)

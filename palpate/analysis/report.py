@@ -16,7 +16,7 @@ import pandas as pd
 import xarray as xr
 
 from palpate.analysis import bayes, statistics
-from palpate.analysis.figures import plot_adaptation, plot_errors, plot_paths
+from palpate.analysis.figures import adaptive_strategies, plot_adaptation, plot_errors, plot_paths
 from palpate.analysis.tradeoff import excess_error, taps_to_reach
 
 __all__ = ["markdown_table", "write_report"]
@@ -110,7 +110,6 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     out.mkdir(parents=True, exist_ok=True)
     w = _Writer(out)
     names = [str(s) for s in results.strategy.values]
-    adaptive = [s for s in names if results.alpha.sel(strategy=s).notnull().any()]
     runs = statistics.tidy_errors(results)  # the unit: a run's mean error at a threshold
 
     w.text("## Figures\n")
@@ -124,7 +123,7 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
             w.figure(f"fig{number}_{name}.png", f"Figure {number}: {name} against active",
                      plot_errors(results, ["active", name],
                                  title=f"{name} against active perception"))  # fmt: skip
-    if adaptive:
+    if adaptive_strategies(results):
         w.figure("fig9_adaptation.png", "Figure 9: forward-model accuracy and confidence",
                  plot_adaptation(results))  # fmt: skip
 

@@ -25,6 +25,7 @@ __all__ = [
     "DecisionRecord",
     "follow_contour",
     "follow_edges",
+    "following_defaults",
     "perception_step",
     "start_position",
     "tangent_step",
@@ -95,6 +96,14 @@ def perception_step(log_belief, belief, move, xy, log_lik, threshold, *, classes
     move = jnp.where(crossed, 0, u_fix - position)  # Eq. 10
     xy = xy + move * classes.position_step_mm * _unit(angle * classes.angle_step_deg)
     return log_belief, belief, move, xy, crossed
+
+
+def following_defaults(contour, classes: ClassSpace, step_mm: float | None = None,
+                       u_fix: int | None = None) -> tuple[float, int]:  # fmt: skip
+    """``(step_mm, u_fix)`` with the defaults filled in: a step of one angle class of the
+    contour's perimeter, and the position class that holds the edge."""
+    step_mm = contour.perimeter_mm / classes.n_angles if step_mm is None else step_mm
+    return step_mm, int(classes.position_class_of(classes.edge_mm)) if u_fix is None else u_fix
 
 
 def tangent_step(xy, angle_class, step_mm: float, classes: ClassSpace):

@@ -10,7 +10,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
-from palpate.exploration.contour import follow_contour
+from palpate.exploration.contour import follow_contour, following_defaults
 from palpate.exploration.objects import Circle
 from palpate.models.classes import ClassSpace
 
@@ -85,8 +85,7 @@ def run_experiment(
     strategies = [strategy_named(s) if isinstance(s, str) else s for s in strategies]
     likelihood.check_classes(params, classes)
     key = jax.random.PRNGKey(0) if key is None else key
-    step_mm = contour.perimeter_mm / classes.n_angles if step_mm is None else step_mm
-    u_fix = int(classes.position_class_of(classes.edge_mm)) if u_fix is None else u_fix
+    step_mm, u_fix = following_defaults(contour, classes, step_mm, u_fix)
     observe = environment.observer(likelihood, params)
     keys = jax.random.split(key, n_runs)
 

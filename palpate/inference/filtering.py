@@ -22,6 +22,7 @@ __all__ = [
     "angle_marginal",
     "decide",
     "filter_step",
+    "log_angle_marginal",
     "map_estimate",
     "marginals",
     "shift_positions",
@@ -59,9 +60,15 @@ def marginals(log_belief, classes: ClassSpace = ClassSpace()):
 
 
 @partial(jax.jit, static_argnames="classes")
+def log_angle_marginal(log_belief, classes: ClassSpace = ClassSpace()):
+    """The angle belief (Eq. 7) alone, as log-probabilities ``[..., n_angles]``."""
+    return logsumexp(_grid(log_belief, classes), axis=-1)
+
+
+@partial(jax.jit, static_argnames="classes")
 def angle_marginal(log_belief, classes: ClassSpace = ClassSpace()):
     """The angle belief (Eq. 7) alone, ``[..., n_angles]``."""
-    return jnp.exp(logsumexp(_grid(log_belief, classes), axis=-1))
+    return jnp.exp(log_angle_marginal(log_belief, classes))
 
 
 @partial(jax.jit, static_argnames="classes")

@@ -86,7 +86,9 @@ class CanFingertip:
         """Frames dropped so far, by reason (`palpate.io.can.DROP_REASONS`)."""
         return dict(self.decoder.dropped)
 
-    def _next_sample(self, waiting_for: str) -> np.ndarray:
+    def _next_sample(self, waiting_for: str, index: int = 0) -> np.ndarray:
+        """The next decoded sample; ``waiting_for`` (with ``{}`` for ``index + 1``) says, in the
+        timeout's message, what it was wanted for (formatted only then: this is the hot path)."""
         while True:
             try:
                 arrived, frame = self._frames.get(timeout=self.timeout_s)
@@ -94,7 +96,8 @@ class CanFingertip:
                 ids = ", ".join(f"0x{i:03X}" for i in sorted(self.skin.arbitration_ids()))
                 raise SensorTimeout(
                     f"no frame of the fingertip (ids {ids}) for {self.timeout_s:g} s while "
-                    f"waiting for {waiting_for}; check the bus, its bitrate and the skin's ids"
+                    f"waiting for {waiting_for.format(index + 1)}; check the bus, its bitrate "
+                    f"and the skin's ids"
                 ) from None
             decoded = self.decoder.push(frame)
             if decoded is not None:
@@ -113,18 +116,18 @@ class CanFingertip:
 
     def calibrate(self, n_samples: int = 25) -> np.ndarray:
         """The baseline: each taxel's mean over the next ``n_samples`` (the sensor at rest)."""
-        window = [self._next_sample(f"calibration sample {i + 1} of {n_samples}")
-                  for i in range(n_samples)]  # fmt: skip
+        waiting_for = f"calibration sample {{}} of {n_samples}"
+        window = [self._next_sample(waiting_for, i) for i in range(n_samples)]
         self.baseline = np.mean(window, axis=0)
         return self.baseline
 
     def tap(self, key=None, pose=None) -> np.ndarray:
         """The next tap, ``[n_samples, 12]`` uint8 (``key`` and ``pose`` are ignored: the world
         supplies both). Raises `SensorTimeout` if frames stop coming."""
+        waiting_for = f"sample {{}} of {self.n_samples} of a tap"
         if self.trigger == "platform":
             first = self.n_decoded
-            samples = [self._next_sample(f"sample {i + 1} of {self.n_samples} of a tap")
-                       for i in range(self.n_samples)]  # fmt: skip
+            samples = [self._next_sample(waiting_for, i) for i in range(self.n_samples)]
         else:
             if self.baseline is None:
                 self.calibrate()
@@ -141,8 +144,7 @@ class CanFingertip:
             first = self.n_decoded - len(before)
             samples = list(before)
             while len(samples) < self.n_samples:
-                samples.append(self._next_sample(
-                    f"sample {len(samples) + 1} of {self.n_samples} of a tap"))  # fmt: skip
+                samples.append(self._next_sample(waiting_for, len(samples)))
         self.first_sample = first
         return np.stack(samples)
 

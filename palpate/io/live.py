@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from palpate.exploration.contour import perception_step, tangent_step
+from palpate.exploration.contour import following_defaults, perception_step, tangent_step
 from palpate.exploration.objects import Circle
 from palpate.inference.filtering import map_estimate
 from palpate.io.can import SkinId, decode_frames
@@ -72,9 +72,8 @@ class LivePerception:
     """The jitted steps of online perception with ``likelihood`` (its fitted ``params``) and a
     `palpate.adaptation.Strategy`, at belief threshold ``threshold``.
 
-    ``u_fix`` defaults to the position class of the edge, ``step_mm`` to the perimeter of
-    ``contour`` (the object followed) over the number of angle classes, as in
-    `palpate.exploration.run_experiment`.
+    ``step_mm`` and ``u_fix`` default as in `palpate.exploration.run_experiment`
+    (`following_defaults` of ``contour``, the object followed).
     """
 
     def __init__(self, likelihood, params, strategy, *, threshold: float,
@@ -84,11 +83,9 @@ class LivePerception:
             raise ValueError(f"need a threshold in [0, 1] and max_taps >= 1, got {threshold}, "
                              f"{max_taps}")  # fmt: skip
         likelihood.check_classes(params, classes)
-        self.likelihood, self.params, self.strategy, self.classes = (likelihood, params,
-                                                                     strategy, classes)  # fmt: skip
+        self.params, self.classes = params, classes
         self.threshold, self.max_taps = np.float32(threshold), max_taps
-        self.u_fix = int(classes.position_class_of(classes.edge_mm)) if u_fix is None else u_fix
-        self.step_mm = contour.perimeter_mm / classes.n_angles if step_mm is None else step_mm
+        self.step_mm, self.u_fix = following_defaults(contour, classes, step_mm, u_fix)
 
         def tap(params, log_belief, belief, move, xy, taps, threshold):
             log_lik = likelihood.log_likelihood(params, taps)

@@ -89,7 +89,8 @@ class NxtTapper:
 
 
 class PublishingTapper:
-    """A simulated tap whose frames go out on a CAN bus, as the fingertip would send them.
+    """A simulated tap whose frames go out on a CAN bus, as the fingertip would send them,
+    stamped by the fingertip's clock (a virtual bus keeps them with ``preserve_timestamps``).
 
     Args:
         bus: any python-can bus (``virtual`` to run the rig on one machine).
@@ -110,11 +111,14 @@ class PublishingTapper:
         self.bus, self.source, self.skin, self.encoding = bus, source, skin, encoding
         self.fault_rate, self.rest_after = fault_rate, rest_after
         self.rng, self.spoilt = np.random.default_rng(seed), 0
+        self._clock_s = 0.0  # the fingertip's clock: its last frame's timestamp
 
     def tap(self) -> None:
         tap = self.source()
         samples = np.concatenate([tap, np.repeat(tap[-1:], self.rest_after, axis=0)])
-        frames = encode_samples(samples, self.skin, start_s=time.time(), **self.encoding)
+        start = max(time.time(), self._clock_s)  # never before the last tap's frames
+        frames = encode_samples(samples, self.skin, start_s=start, **self.encoding)
+        self._clock_s = frames[-1].timestamp
         for frame in frames:
             draw = self.rng.random()
             if draw < self.fault_rate:
@@ -143,8 +147,11 @@ class RigPlatform:
 
     def __init__(self, axes, tapper: Tapper, sensor, *, max_move_mm: float | None = 25.0):
         self.axes, self.tapper, self.sensor, self.max_move_mm = axes, tapper, sensor, max_move_mm
-        self.workspace = axes.workspace
         self.stopped = False
+
+    @property
+    def workspace(self):
+        return self.axes.workspace
 
     def _guarded(self, action, *args):
         if self.stopped:
@@ -202,7 +209,10 @@ def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed
     frames on a virtual bus of their own (``fault_rate`` and ``seed``: `PublishingTapper`), and a
     `CanFingertip` (``skin``, ``listeners``, ``timeout_s``) reads them back."""
     channel = f"palpate-{uuid.uuid4().hex}"
-    buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
+    # the frames keep the fingertip's timestamps, which the decoder's gap rule reads, not the
+    # moment the simulator's thread got to send them
+    buses = [can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+             for _ in range(2)]  # fmt: skip
     try:
         world = SimulatedPlatform(key, stimulus=stimulus, start_mm=start_mm)
         sensor = CanFingertip(buses[1], skin, listeners=listeners, timeout_s=timeout_s)

@@ -115,7 +115,7 @@ def test_a_simulated_fingertips_taps_cross_a_virtual_bus():
     from palpate.io.can import publish
 
     tap = np.asarray(SimulatedFingertip().tap(jax.random.PRNGKey(0), EdgePose(80.0, 0.0)))
-    with (can.Bus(interface="virtual", channel="fingertip") as sender,
+    with (can.Bus(interface="virtual", channel="fingertip", preserve_timestamps=True) as sender,
           can.Bus(interface="virtual", channel="fingertip") as receiver):  # fmt: skip
         assert publish(sender, tap, SkinId(triangle=3)) == 200
         received = [receiver.recv(timeout=1.0) for _ in range(200)]

@@ -12,7 +12,9 @@ from palpate.io.can_fingertip import CanFingertip, SensorTimeout
 @pytest.fixture
 def buses():
     channel = uuid.uuid4().hex
-    sender, receiver = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    # the frames keep the fingertip's timestamps, not the moment this thread got to send them
+    sender, receiver = (can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+                        for _ in range(2))  # fmt: skip
     yield sender, receiver
     sender.shutdown()
     receiver.shutdown()
@@ -34,13 +36,15 @@ def test_a_platform_triggered_tap_is_the_first_100_samples_after_arming(buses):
     fingertip = CanFingertip(receiver)
     try:
         before, tap, after = _samples(rng, 7), _samples(rng, 100, 180), _samples(rng, 5)
-        publish(sender, before, start_s=time.time())
+        start = time.time()
+        publish(sender, before, start_s=start)
         _wait_until_queued(fingertip, 14)
         fingertip.arm()  # the 7 samples sent before are decoded and discarded
-        publish(sender, np.concatenate([tap, after]), start_s=time.time())
+        sent = time.perf_counter()
+        publish(sender, np.concatenate([tap, after]), start_s=start + 7 * 0.02)  # streaming on
         np.testing.assert_array_equal(fingertip.tap(), tap)
         assert fingertip.first_sample == 7 and fingertip.n_decoded == 107
-        assert fingertip.last_frame_at <= time.perf_counter()
+        assert sent < fingertip.last_frame_at < time.perf_counter()  # the 100th sample's tail
         assert sum(fingertip.dropped.values()) == 0
     finally:
         fingertip.close()

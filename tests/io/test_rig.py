@@ -1,13 +1,16 @@
+from types import SimpleNamespace
+
 import jax
 import numpy as np
 import pytest
 
 from palpate.exploration.objects import Circle
+from palpate.io.can import decode_frames
 from palpate.io.can_fingertip import SensorTimeout
 from palpate.io.platform import SimulatedPlatform
 from palpate.io.protocols import WorkspaceError
 from palpate.io.rcx import RcxAxes
-from palpate.io.rig import NxtTapper, RigPlatform, simulated_rig
+from palpate.io.rig import NxtTapper, PublishingTapper, RigPlatform, simulated_rig
 
 
 class FakeMotor:
@@ -106,3 +109,16 @@ def test_the_simulated_rig_reads_back_the_taps_it_publishes():
     world.move_to(*circle.point(30.0, 2.0))
     direct.append(world.tap())
     np.testing.assert_array_equal(np.stack(taps), np.stack(direct))
+
+
+def test_the_publishing_tapper_keeps_the_fingertips_clock_from_tap_to_tap():
+    """Taps published back to back are stamped as one stream: no frame earlier than the last,
+    so none is dropped as out of order, however fast the simulator sends them."""
+    sent, tap = [], np.full((100, 12), 200, np.uint8)
+    tapper = PublishingTapper(SimpleNamespace(send=sent.append), lambda: tap, rest_after=5)
+    tapper.tap()
+    tapper.tap()
+    stamps = [frame.timestamp for frame in sent]
+    assert stamps == sorted(stamps) and len(sent) == 2 * 2 * 105
+    decoded = decode_frames(sent)
+    assert len(decoded.samples) == 210 and sum(decoded.dropped.values()) == 0
