@@ -64,7 +64,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=PROTOCOL_RUNS, help="runs timed in palpate")
     parser.add_argument("--numpy-runs", type=int, default=2, help="runs timed in NumPy")
     args = parser.parse_args()
-    train, test = (datasets.default(split, progress=False) for split in datasets.SPLITS)
+    train, test = (datasets.default(split) for split in datasets.SPLITS)
     likelihood = GaussianLikelihood(covariance="full")
     params = likelihood.fit(train)
     environment = DatasetEnvironment(test)

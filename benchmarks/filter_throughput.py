@@ -80,7 +80,7 @@ def main() -> None:
     numpy_s = timed(lambda: numpy_decide(np.asarray(prior), log_liks[:subset], 1.0,
                                          moves[:subset]), 1) * args.batch / subset  # fmt: skip
 
-    train = datasets.default("train", progress=False)
+    train = datasets.default("train")
     likelihood = HistogramLikelihood()
     params = likelihood.fit(train)
     tap = train["taps"].values[10, 45]

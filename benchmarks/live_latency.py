@@ -92,7 +92,7 @@ def main() -> None:
                         choices=["gaussian-full", "histogram"])  # fmt: skip
     args = parser.parse_args()
     likelihood = likelihood_named(args.likelihood)
-    params = likelihood.fit(datasets.default("train", progress=False))
+    params = likelihood.fit(datasets.default("train"))
     circle = Circle()
     start = circle.point(0.0, 0.0)
     perception = LivePerception(likelihood, params, strategy_named("weighted_prior", "bayes"),

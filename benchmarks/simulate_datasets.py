@@ -1,8 +1,9 @@
 """Time the simulation of both default datasets (target: under 60 s on 2 cores).
 
-Prints, side by side: palpate's collection procedure through the simulated platform (what
-`palpate dataset simulate` runs), palpate's batched simulator on the same grid, and a
-straightforward NumPy implementation of the same physics, timed on a subset and extrapolated.
+Prints, side by side: palpate's collection procedure tap by tap through the simulated platform
+(`collect`, what a real rig runs), the batched simulated collection (`datasets.simulate`, what
+`palpate dataset simulate` runs: the same plan, one session each), and a straightforward NumPy
+implementation of the same physics, timed on a subset and extrapolated.
 
     python benchmarks/simulate_datasets.py [--reference-taps N]
 """
@@ -15,7 +16,8 @@ import time
 import jax
 import numpy as np
 
-from palpate.io import FingertipParams, datasets, simulate_taps
+from palpate.exploration import Circle
+from palpate.io import FingertipParams, SimulatedPlatform, collect, datasets
 from palpate.io.fingertip import _press_profile, _receptive_field, taxel_positions_mm
 from palpate.models import ClassSpace
 
@@ -51,16 +53,15 @@ def main() -> None:
     n_taps = 2 * classes.n_angles * classes.n_positions * classes.steps_per_position
 
     start = time.perf_counter()
-    for split in datasets.SPLITS:
-        datasets.simulate(split, progress=False)
+    for seed in (0, 1):
+        platform = SimulatedPlatform(jax.random.PRNGKey(seed))
+        collect(platform, Circle(), classes, progress=False)
     collection_s = time.perf_counter() - start
 
-    offsets = classes.displacements_mm - classes.edge_mm
-    grid = (classes.angles_deg[:, None], offsets[None, :])
-    simulate_taps(FingertipParams(), jax.random.PRNGKey(0), *grid).block_until_ready()  # compile
+    datasets.simulate("train", seed=9)  # compile
     start = time.perf_counter()
-    for seed in (1, 2):
-        simulate_taps(FingertipParams(), jax.random.PRNGKey(seed), *grid).block_until_ready()
+    for split in datasets.SPLITS:
+        datasets.simulate(split)
     batched_s = time.perf_counter() - start
 
     rng = np.random.default_rng(0)
@@ -73,12 +74,12 @@ def main() -> None:
     print(f"both default datasets: {n_taps} taps of 100 samples x 12 taxels")
     print(f"{'implementation':<48}{'seconds':>10}{'taps/s':>12}")
     for name, seconds in (
-        ("palpate collection through the platform", collection_s),
-        ("palpate batched simulate_taps (jit, vmap)", batched_s),
+        ("palpate collect, tap by tap through the platform", collection_s),
+        ("palpate datasets.simulate (batched, jit, vmap)", batched_s),
         (f"NumPy reference (extrapolated from {args.reference_taps} taps)", reference_s),
     ):
         print(f"{name:<48}{seconds:>10.1f}{n_taps / seconds:>12.0f}")
-    print(f"target: under 60 s for the collection; reached {collection_s:.1f} s")
+    print(f"target: under 60 s for both datasets; reached {batched_s:.1f} s")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ def _dataset_simulate(args) -> None:
     out = Path(args.out)
     for split in datasets.SPLITS:
         start = time.perf_counter()
-        ds = datasets.simulate(split, args.seed, progress=not args.quiet)
+        ds = datasets.simulate(split, args.seed)
         path = datasets.save(ds, out / f"{split}.nc")
         print(f"wrote {path} ({time.perf_counter() - start:.1f} s)")
 
@@ -69,6 +69,7 @@ def _reproduce(args) -> None:
     )
     from palpate.exploration.experiment import check_thresholds
     from palpate.io import datasets
+    from palpate.io.fingertip import FingertipParams, draw_session
     from palpate.models import likelihood_named
 
     # every argument is checked before any work
@@ -79,10 +80,13 @@ def _reproduce(args) -> None:
     thresholds = check_thresholds(args.thresholds)
     out = Path(args.out)
     timings, start = {}, time.perf_counter()
-    train = datasets.default("train", progress=not args.quiet)
-    test = datasets.default("test", progress=not args.quiet)
+    train = datasets.default("train")
+    test = datasets.default("test")
     simulated = args.environment == "simulated"
-    environment = SimulatedEnvironment() if simulated else DatasetEnvironment(test)
+    # fresh taps come from the test collection's session: another mounting than training's
+    test_session = draw_session(FingertipParams(), datasets.session_key(0, "test"))
+    environment = (SimulatedEnvironment(session=test_session) if simulated
+                   else DatasetEnvironment(test))  # fmt: skip
     params = likelihood.fit(train)
     timings["datasets_and_fit"] = round(time.perf_counter() - start, 1)
     results = run_experiment(
@@ -105,6 +109,40 @@ def _reproduce(args) -> None:
                          command="palpate " + " ".join(sys.argv[1:]))  # fmt: skip
     _print_summary(results)
     print(f"wrote {index} and results.nc ({time.perf_counter() - start:.0f} s)")
+
+
+def _calibrate(args) -> None:
+    from palpate.analysis.calibration import ANCHORS, calibrate, session_ablation
+    from palpate.analysis.figures import plot_calibration
+    from palpate.analysis.report import markdown_table
+
+    found = calibrate(n_design=args.design, n_polish=args.polish, runs=args.runs,
+                      decisions=args.decisions, seed=args.seed,
+                      progress=not args.quiet)  # fmt: skip
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    found.parameters.to_csv(out / "parameters.csv", index=False)
+    found.anchors.to_csv(out / "anchors.csv", index=False)
+    found.history.to_csv(out / "history.csv", index=False)
+    ablation = session_ablation(found.values, runs=args.runs, decisions=args.decisions,
+                                seed=args.seed)  # fmt: skip
+    ablation.to_csv(out / "sessions.csv", index=False)
+    fig = plot_calibration(found.curves, ANCHORS)
+    fig.savefig(out / "calibration.png", dpi=110)
+    (out / "index.md").write_text(
+        f"# Calibration\n\n`palpate {' '.join(sys.argv[1:])}`: {len(found.history)} worlds, "
+        f"{args.runs} runs of {args.decisions} decisions each, common random numbers (seed "
+        f"{args.seed}).\n\n"
+        f"## Free parameters\n\n{markdown_table(found.parameters, index=False)}\n\n"
+        f"## The paper's Figure 5 anchors\n\n{markdown_table(found.anchors, index=False)}\n\n"
+        "![calibration](calibration.png)\n\n## What the differences between sessions cost\n\n"
+        "Active perception at the calibrated values, with each session spread set to zero in "
+        "turn, and with train and test from one session:\n\n"
+        f"{markdown_table(ablation.round(3), index=False)}\n"
+    )  # fmt: skip
+    print(found.parameters.drop(columns="reason").to_string(index=False))
+    print(found.anchors.to_string(index=False))
+    print(f"wrote {out / 'index.md'}")
 
 
 def _print_summary(results) -> None:
@@ -148,7 +186,7 @@ def _fitted(name: str, params_path: str | None):
 
     if params_path is None:
         likelihood = likelihood_named(name)
-        return likelihood, likelihood.fit(datasets.default("train", progress=False))
+        return likelihood, likelihood.fit(datasets.default("train"))
     likelihood, params = load_params(params_path)
     if likelihood.name != name:
         raise ValueError(f"{params_path} holds {likelihood.name} parameters, not {name}")
@@ -301,9 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_argument(
         "--likelihood",
-        default="gaussian-full",
+        default="histogram",
         choices=sorted(LIKELIHOODS),
-        help="likelihood (gaussian-full; see docs/method.md for why)",
+        help="likelihood (histogram, the paper's)",
     )
     reproduce.add_argument(
         "--strategies",
@@ -314,10 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_argument(
         "--forward",
-        default="bayes",
+        default="paper",
         choices=sorted(FORWARD_MODELS),
-        help="how the adaptive strategies learn Delta: paper (PIG, Eq. 14-18) or bayes "
-        "(Dirichlet-categorical; the default)",
+        help="how the adaptive strategies learn Delta: paper (PIG, Eq. 14-18; the default) or "
+        "bayes (Dirichlet-categorical)",
     )
     reproduce.add_argument(
         "--confidence",
@@ -344,6 +382,19 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--seed", type=int, default=0, help="seed of the runs (0)")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bars")
     reproduce.set_defaults(run=_reproduce)
+
+    calibrate = commands.add_parser(
+        "calibrate", help="fit the simulated world's free parameters to the paper's Figure 5"
+    )
+    calibrate.add_argument("--design", type=int, default=16, help="Sobol design points (16)")
+    calibrate.add_argument("--polish", type=int, default=32,
+                           help="Nelder-Mead evaluations from the design's best (32)")  # fmt: skip
+    calibrate.add_argument("--runs", type=int, default=30, help="runs per evaluation (30)")
+    calibrate.add_argument("--decisions", type=int, default=72, help="decisions per run (72)")
+    calibrate.add_argument("--seed", type=int, default=0, help="seed of every evaluation (0)")
+    calibrate.add_argument("--out", default="reports/calibration", help="output directory")
+    calibrate.add_argument("--quiet", action="store_true", help="no progress bar")
+    calibrate.set_defaults(run=_calibrate)
 
     report = commands.add_parser("report", help="rebuild a report from saved results")
     report.add_argument("results", help="a results.nc written by palpate reproduce")
@@ -390,7 +441,6 @@ def build_parser() -> argparse.ArgumentParser:
     simulate = actions.add_parser("simulate", help="collect train.nc and test.nc, simulated")
     simulate.add_argument("--out", required=True, help="directory to write train.nc and test.nc")
     simulate.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
-    simulate.add_argument("--quiet", action="store_true", help="no progress bar")
     simulate.set_defaults(run=_dataset_simulate)
 
     info = actions.add_parser("info", help="summarise a dataset file")
@@ -420,7 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--quiet", action="store_true", help="no progress bar")
     compare.set_defaults(run=_likelihood_compare)
     fit = actions.add_parser("fit", help="fit a likelihood and save its parameters (.npz)")
-    fit.add_argument("--likelihood", default="gaussian-full", choices=sorted(LIKELIHOODS))
+    fit.add_argument("--likelihood", default="histogram", choices=sorted(LIKELIHOODS))
     fit.add_argument("--train", help="training dataset (.nc; default: the built-in one)")
     fit.add_argument("--out", required=True, help="parameter file to write (.npz)")
     fit.set_defaults(run=_likelihood_fit)
@@ -431,15 +481,15 @@ def _add_perception_arguments(parser, defaults: bool) -> None:
     """Perception's arguments; without defaults they fall back on a recorded session's."""
     pick = (lambda value: value) if defaults else (lambda value: None)
     recorded = "" if defaults else " (default: as recorded)"
-    parser.add_argument("--likelihood", default=pick("gaussian-full"), choices=sorted(LIKELIHOODS),
-                        help="likelihood" + (recorded or " (gaussian-full)"))  # fmt: skip
+    parser.add_argument("--likelihood", default=pick("histogram"), choices=sorted(LIKELIHOODS),
+                        help="likelihood" + (recorded or " (histogram)"))  # fmt: skip
     parser.add_argument("--params", metavar="FILE", default=None,
                         help="fitted parameters (palpate likelihood fit); default: fit to the "
                         "built-in training set" + recorded)  # fmt: skip
     parser.add_argument("--strategy", default=pick("weighted_prior"), choices=list(STRATEGIES),
                         help="strategy" + (recorded or " (weighted_prior)"))  # fmt: skip
-    parser.add_argument("--forward", default=pick("bayes"), choices=sorted(FORWARD_MODELS),
-                        help="their forward model" + (recorded or " (bayes)"))  # fmt: skip
+    parser.add_argument("--forward", default=pick("paper"), choices=sorted(FORWARD_MODELS),
+                        help="their forward model" + (recorded or " (paper)"))  # fmt: skip
     parser.add_argument("--confidence", default=pick("paper"), choices=sorted(CONFIDENCES),
                         help="their confidence" + (recorded or " (paper)"))  # fmt: skip
     parser.add_argument("--threshold", type=float, default=pick(0.5), metavar="BETA",

@@ -15,7 +15,7 @@ def _private_cache(tmp_path_factory):
 def simulated_dir(tmp_path_factory):
     """``palpate dataset simulate --out DIR``, run once for the whole session."""
     out = tmp_path_factory.mktemp("simulated")
-    assert main(["dataset", "simulate", "--out", str(out), "--quiet"]) == 0
+    assert main(["dataset", "simulate", "--out", str(out)]) == 0
     return out
 
 
@@ -24,7 +24,7 @@ def default_pair(_private_cache):
     """The built-in simulated (train, test) datasets."""
     from palpate.io import datasets
 
-    return datasets.default("train", progress=False), datasets.default("test", progress=False)
+    return datasets.default("train"), datasets.default("test")
 
 
 @pytest.fixture(scope="session")

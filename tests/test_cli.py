@@ -167,3 +167,15 @@ def test_live_on_the_real_rig_without_nxt_python_says_what_to_install(tmp_path, 
     assert main(args) == 2
     assert "pip install 'palpate[nxt]'" in capsys.readouterr().err
     assert read_session(session).status.startswith("ImportError: the NXT tapper")
+
+
+def test_calibrate_writes_its_table_and_figure(tmp_path, capsys):
+    out = tmp_path / "calibration"
+    args = ["calibrate", "--design", "1", "--polish", "1", "--runs", "2", "--decisions", "2",
+            "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    assert "within_30pc" in capsys.readouterr().out
+    assert linked_files(out / "index.md") == ["calibration.png"]
+    parameters = pd.read_csv(out / "parameters.csv")
+    assert {"parameter", "low", "high", "start", "calibrated", "reason"} <= set(parameters)
+    assert len(pd.read_csv(out / "history.csv")) >= 2

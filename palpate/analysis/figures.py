@@ -13,6 +13,7 @@ import xarray as xr  # noqa: E402
 __all__ = [
     "adaptive_strategies",
     "plot_adaptation",
+    "plot_calibration",
     "plot_errors",
     "plot_paths",
     "plot_taxel_pressures",
@@ -146,11 +147,38 @@ def plot_paths(results: xr.Dataset, contour, thresholds=(0.0, 0.5, 0.99), n_runs
         for run in range(min(n_runs, sel.sizes["run"])):
             path = sel.isel(run=run)
             ax.plot(path.x_mm, path.y_mm, ".-", ms=2, lw=0.8)
+            if "lost" in path:
+                lost = path.lost.values.astype(bool)
+                ax.plot(path.x_mm.values[lost], path.y_mm.values[lost], "x", color="C3", ms=4,
+                        label="lost (off the band)" if run == 0 else None)  # fmt: skip
         errors = sel[["angle_error_deg", "taps"]].mean()
+        lost = f", {float(sel.lost.mean()):.0%} lost" if "lost" in sel else ""
         ax.set_title(f"beta = {threshold:g}: {float(errors.angle_error_deg):.1f} deg, "
-                     f"{float(errors.taps):.1f} taps", fontsize=9)  # fmt: skip
+                     f"{float(errors.taps):.1f} taps{lost}", fontsize=9)  # fmt: skip
         ax.set_aspect("equal")
         ax.set_xlabel("x (mm)")
     axes[0, 0].set_ylabel("y (mm)")
+    if "lost" in results:
+        axes[0, 0].legend(fontsize=7, loc="upper right")
     fig.suptitle(f"Contour following ({strategy}): {n_runs} runs per threshold")
+    return fig
+
+
+def plot_calibration(curves: xr.Dataset, anchors) -> plt.Figure:
+    """Active perception in the calibrated world (`palpate.analysis.calibration.measure`: mean
+    and standard error over runs) against the threshold, with the paper's Figure 5 anchors."""
+    names = (("angle_error_deg", "angle error (deg)"), ("position_error_mm", "position error (mm)"),
+             ("taps", "reaction time (taps)"))  # fmt: skip
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4), constrained_layout=True)
+    for ax, (name, label) in zip(axes, names, strict=True):
+        mean, se = curves[name].sel(stat="mean"), curves[name].sel(stat="se")
+        ax.errorbar(mean.threshold, mean, yerr=2 * se, fmt="o-", ms=3, capsize=2,
+                    label="palpate (2 s.e.)")  # fmt: skip
+        points = [(a.threshold, a.paper) for a in anchors if a.value == name]
+        ax.plot(*zip(*points, strict=True), "s", color="C3", label="paper, Figure 5")
+        ax.set_xlabel("belief threshold")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Active perception in the calibrated world against the paper's anchors")
     return fig

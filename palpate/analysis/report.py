@@ -17,6 +17,7 @@ import xarray as xr
 
 from palpate.analysis import bayes, statistics
 from palpate.analysis.figures import adaptive_strategies, plot_adaptation, plot_errors, plot_paths
+from palpate.analysis.paper import lost_summary, next_to_paper
 from palpate.analysis.tradeoff import excess_error, taps_to_reach
 
 __all__ = ["markdown_table", "write_report"]
@@ -126,6 +127,15 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     if adaptive_strategies(results):
         w.figure("fig9_adaptation.png", "Figure 9: forward-model accuracy and confidence",
                  plot_adaptation(results))  # fmt: skip
+
+    w.text("## Next to the paper\n")
+    w.table("paper", "The paper's Figures 5, 7 and 8 beside palpate's (mean over runs and "
+            "decisions)", next_to_paper(results), index=False)  # fmt: skip
+    w.table("lost", "Decisions lost off the band, and errors over all decisions (the paper's) "
+            "and over those on the band", lost_summary(results),
+            note="A decision is lost when the sensor's last tap was off the explored band "
+            "(more than 9 mm from the edge either way: `ClassSpace.off_band`).\n\n",
+            index=False)  # fmt: skip
 
     w.text("## The paper's statistics\n\nThe unit of observation is a run's mean error at one "
            f"threshold, pooled over thresholds as the paper pools: {len(runs)} observations, "

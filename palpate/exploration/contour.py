@@ -22,6 +22,7 @@ from palpate.inference.filtering import filter_step, map_estimate
 from palpate.models.classes import ClassSpace
 
 __all__ = [
+    "START_SPREAD_MM",
     "DecisionRecord",
     "follow_contour",
     "follow_edges",
@@ -66,15 +67,18 @@ def _unit(angle_deg):
     return jnp.stack([jnp.cos(a), jnp.sin(a)])
 
 
-def start_position(key, contour, classes: ClassSpace):
-    """A random start: a uniform point of the edge, then a uniform displacement within the
-    central half of the band, where the taxels reach the edge (on the flat surface or in air
-    the angle cannot be perceived, so a start there is lost from the outset)."""
+START_SPREAD_MM = 5.280948117528585
+
+
+def start_position(key, contour, spread_mm: float = START_SPREAD_MM):
+    """A random start: a uniform point of the edge, then a uniform offset within ``spread_mm``
+    of it along the normal. The paper says only that the start is random; the default is fitted
+    with the simulated world (`palpate.analysis.calibration`): nearly the whole band, so some
+    runs start where the taxels barely reach the edge (4.5 mm is its central half)."""
     k_where, k_depth = jax.random.split(key)
     edge = jnp.stack(contour.boundary(jax.random.uniform(k_where)))
     normal = contour.edge_pose(edge[0], edge[1]).angle_deg
-    quarter = classes.band_mm / 4
-    offset = jax.random.uniform(k_depth, minval=-quarter, maxval=quarter)
+    offset = jax.random.uniform(k_depth, minval=-spread_mm, maxval=spread_mm)
     return edge + offset * _unit(normal)
 
 
@@ -174,7 +178,7 @@ def _decisions(key, threshold, targets, start, *, pose_of, next_xy, strategy,
 
 def follow_contour(
     key, threshold, *, observe, strategy, contour, classes: ClassSpace, n_decisions: int,
-    max_taps: int, step_mm: float, u_fix: int
+    max_taps: int, step_mm: float, u_fix: int, start_spread_mm: float = START_SPREAD_MM
 ) -> DecisionRecord:  # fmt: skip
     """One run of ``n_decisions`` decisions at one belief threshold.
 
@@ -185,11 +189,12 @@ def follow_contour(
         strategy: a `palpate.adaptation.Strategy`.
         contour: the object followed.
         u_fix: the position class active perception moves the sensor to.
+        start_spread_mm: the run starts within this distance of the edge (`start_position`).
     """
     k_start, k_run = jax.random.split(key)
 
     return _decisions(
-        k_run, threshold, jnp.zeros(n_decisions), start_position(k_start, contour, classes),
+        k_run, threshold, jnp.zeros(n_decisions), start_position(k_start, contour, start_spread_mm),
         pose_of=lambda _, xy: contour.edge_pose(xy[0], xy[1]),
         next_xy=lambda xy, angle, _: tangent_step(xy, angle, step_mm, classes),
         strategy=strategy, classes=classes, observe=observe, max_taps=max_taps, u_fix=u_fix,

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import xarray as xr
 
-from palpate.io.fingertip import FingertipParams, simulate_taps
+from palpate.io.fingertip import FingertipParams, FingertipSession, nominal_session, simulate_taps
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS, validate
 
@@ -51,39 +51,47 @@ class _TapObserver:
 
 
 class SimulatedEnvironment(_TapObserver):
-    """Fresh taps from the simulated fingertip at continuous poses (clamped to the band)."""
+    """Fresh taps from the simulated fingertip at continuous poses (clamped to the band), in one
+    session (`palpate.io.fingertip.FingertipSession`; the nominal fingertip if None). The pose
+    is where the sensor really is, so the session's placement of the object plays no part."""
 
     def __init__(self, params: FingertipParams = FingertipParams(),
-                 classes: ClassSpace = ClassSpace()):  # fmt: skip
+                 classes: ClassSpace = ClassSpace(),
+                 session: FingertipSession | None = None):  # fmt: skip
         self.params, self.classes = params, classes
+        self.session = nominal_session(params) if session is None else session
 
     def tap(self, key, angle_deg, offset_mm):
         offset = self.clamp(offset_mm) - self.classes.edge_mm
-        return simulate_taps(self.params, key, angle_deg, offset)
+        return simulate_taps(self.params, key, angle_deg, offset, self.session)
 
 
 class DatasetEnvironment(_TapObserver):
     """The paper's offline mode: the object is built from a recorded (test) dataset.
 
-    A pose maps to the orientation class nearest its edge's normal and to the position class
-    holding its displacement (clamped to the band); the tap is drawn uniformly, with the key,
-    among the recorded taps of that position class (its 5 steps), as the paper's grouping of 5
-    taps per class intends: the sensor never gets the same recorded tap for free every time.
+    A pose maps to the orientation class nearest its edge's normal, and its displacement
+    (clamped to the band) to the ``n_nearest`` recorded steps nearest it; the tap is drawn
+    uniformly, with the key, among those. Three by default: the nearest step and one either side
+    (a window shifted inward at the band's ends), so repeated taps at one pose are never one tap
+    counted again, yet every tap was recorded within one step (0.2 mm) of the pose, far inside
+    its position class's 1 mm, and centred on it.
     """
 
-    def __init__(self, dataset: xr.Dataset, classes: ClassSpace = ClassSpace()):
+    def __init__(self, dataset: xr.Dataset, classes: ClassSpace = ClassSpace(),
+                 n_nearest: int = 3):  # fmt: skip
         validate(dataset, classes, source="environment dataset")
-        self.classes = classes
+        n_steps = classes.n_positions * classes.steps_per_position
+        if not 1 <= n_nearest <= n_steps:
+            raise ValueError(f"n_nearest must be in 1..{n_steps}, got {n_nearest}")
+        self.classes, self.n_nearest = classes, n_nearest
         self.taps = jnp.asarray(dataset["taps"].values)  # [orientation, step, sample, taxel]
 
     def _index(self, key, angle_deg, offset_mm):
         c = self.classes
-        angle = c.angle_class_of(angle_deg)
-        position = c.position_class_of(self.clamp(offset_mm))
-        step = position * c.steps_per_position + jax.random.randint(
-            key, (), 0, c.steps_per_position
-        )
-        return angle, step
+        n_steps = c.n_positions * c.steps_per_position
+        nearest = jnp.round(self.clamp(offset_mm) / c.displacement_step_mm).astype(int)
+        first = jnp.clip(nearest - (self.n_nearest - 1) // 2, 0, n_steps - self.n_nearest)
+        return c.angle_class_of(angle_deg), first + jax.random.randint(key, (), 0, self.n_nearest)
 
     def tap(self, key, angle_deg, offset_mm):
         return self.taps[self._index(key, angle_deg, offset_mm)]

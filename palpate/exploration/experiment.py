@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 
 import jax
@@ -10,7 +12,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
-from palpate.exploration.contour import follow_contour, following_defaults
+from palpate.exploration.contour import START_SPREAD_MM, follow_contour, following_defaults
 from palpate.exploration.objects import Circle
 from palpate.models.classes import ClassSpace
 
@@ -46,6 +48,7 @@ def run_experiment(
     max_taps: int = 50,
     step_mm: float | None = None,
     u_fix: int | None = None,
+    start_spread_mm: float = START_SPREAD_MM,
     runs_per_batch: int = 100,
     progress: bool = True,
 ) -> xr.Dataset:
@@ -54,8 +57,9 @@ def run_experiment(
     Runs are vmapped in batches of ``runs_per_batch``, decisions scanned, taps in a while loop;
     each strategy is compiled once and called per threshold, so a batch's decisions wait only
     for the slowest run at the same threshold (vmapping thresholds too would make every lane wait
-    for the highest's taps). Run ``i`` always uses the ``i``-th key of ``split(key, n_runs)``, so
-    the batching never changes the numbers.
+    for the highest's taps); the calls run in one thread per core. Run ``i`` always uses the
+    ``i``-th key of ``split(key, n_runs)``, so neither the batching nor the threads change the
+    numbers.
 
     Args:
         likelihood, params: the likelihood and its fitted parameters.
@@ -68,10 +72,12 @@ def run_experiment(
         step_mm: the step along the tangent after a decision (default: the contour's perimeter
             over the number of angle classes, one angle class of a circle).
         u_fix: the position class active perception seeks (default: the one holding the edge).
+        start_spread_mm: each run starts within this distance of the edge, along its normal.
 
     Returns:
         dims ``(strategy, threshold, run, decision)``: ``angle_error_deg``,
-        ``position_error_mm``, ``taps``, ``decided``, the perceived and true angles and
+        ``position_error_mm``, ``taps``, ``decided``, ``lost`` (the sensor off the explored
+        band at the decision's last tap: `ClassSpace.off_band`), the perceived and true angles and
         positions, the path ``x_mm``, ``y_mm``, and the adaptation: ``delta`` (angle classes),
         ``alpha`` and ``prediction_correct`` (NaN where a strategy made no prediction).
     """
@@ -90,21 +96,28 @@ def run_experiment(
     keys = jax.random.split(key, n_runs)
 
     records = []
+    # one jitted call per (threshold, batch), run by as many threads as cores: XLA keeps a
+    # small batch on one core, and a call releases the GIL, so the cores share the calls
+    workers = max(1, min(len(thresholds), os.cpu_count() or 1))
     with tqdm(total=len(strategies) * len(thresholds) * n_runs, desc="runs", unit="run",
-              disable=not progress) as bar:  # fmt: skip
+              disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
         for strategy in strategies:
             run = partial(follow_contour, observe=observe, strategy=strategy, contour=contour,
                           classes=classes, n_decisions=n_decisions, max_taps=max_taps,
-                          step_mm=step_mm, u_fix=u_fix)  # fmt: skip
+                          step_mm=step_mm, u_fix=u_fix,
+                          start_spread_mm=start_spread_mm)  # fmt: skip
             batched = jax.jit(jax.vmap(run, in_axes=(0, None)))
-            per_threshold = []
-            for threshold in thresholds:
-                parts = []
-                for lo in range(0, n_runs, runs_per_batch):
-                    chunk = keys[lo : lo + runs_per_batch]
-                    parts.append(jax.tree.map(np.asarray, batched(chunk, np.float32(threshold))))
-                    bar.update(len(chunk))
-                per_threshold.append(jax.tree.map(lambda *xs: np.concatenate(xs), *parts))
+
+            def call(threshold, chunk, batched=batched):
+                out = jax.tree.map(np.asarray, batched(chunk, np.float32(threshold)))
+                bar.update(len(chunk))
+                return out
+
+            batches = range(0, n_runs, runs_per_batch)
+            calls = [[pool.submit(call, threshold, keys[lo : lo + runs_per_batch])
+                      for lo in batches] for threshold in thresholds]  # fmt: skip
+            per_threshold = [jax.tree.map(lambda *xs: np.concatenate(xs),
+                                          *(c.result() for c in row)) for row in calls]  # fmt: skip
             records.append(jax.tree.map(lambda *xs: np.stack(xs), *per_threshold))
     record = jax.tree.map(lambda *xs: np.stack(xs), *records)  # [strategy, threshold, run, dec]
     return _to_dataset(record, strategies, thresholds, classes, likelihood, contour, environment)
@@ -121,6 +134,7 @@ def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environ
         "position_error_mm": position_error,
         "taps": r.taps,
         "decided": r.decided,
+        "lost": classes.off_band(r.true_offset_mm),
         "angle_deg": r.angle_class * classes.angle_step_deg,
         "true_angle_deg": r.true_angle_deg,
         "position_mm": positions[r.position_class],

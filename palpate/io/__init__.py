@@ -5,7 +5,13 @@ from palpate.io import datasets
 from palpate.io.can_fingertip import CanFingertip, SensorTimeout
 from palpate.io.collection import collect
 from palpate.io.datasets import DatasetError
-from palpate.io.fingertip import FingertipParams, SimulatedFingertip, simulate_taps
+from palpate.io.fingertip import (
+    FingertipParams,
+    FingertipSession,
+    SimulatedFingertip,
+    draw_session,
+    simulate_taps,
+)
 from palpate.io.live import LivePerception, Session, read_session, replay, run_live
 from palpate.io.platform import SimulatedPlatform
 from palpate.io.protocols import Platform, Sensor, Workspace, WorkspaceError
@@ -16,6 +22,7 @@ __all__ = [
     "CanFingertip",
     "DatasetError",
     "FingertipParams",
+    "FingertipSession",
     "LivePerception",
     "NxtTapper",
     "Platform",
@@ -32,6 +39,7 @@ __all__ = [
     "WorkspaceError",
     "collect",
     "datasets",
+    "draw_session",
     "read_session",
     "real_rig",
     "replay",

@@ -15,9 +15,18 @@ from palpate.exploration.objects import Circle
 from palpate.io.protocols import Platform
 from palpate.models.classes import ClassSpace
 
-__all__ = ["ENCODING", "collect"]
+__all__ = ["ENCODING", "collect", "collection_dataset", "collection_plan"]
 
 ENCODING = "iCub MTB raw counts: 8-bit, about 244 with no load, lower under more pressure"
+
+
+def collection_plan(stimulus: Circle, classes: ClassSpace = ClassSpace()) -> np.ndarray:
+    """Where the procedure taps: ``[orientation, step, xy]`` table positions, from the flat
+    surface across the edge of ``stimulus`` to air, along the radius at every angle class."""
+    return np.array(
+        [[stimulus.point(a, d - classes.edge_mm) for d in classes.displacements_mm]
+         for a in classes.angles_deg]
+    )  # fmt: skip
 
 
 def collect(
@@ -41,14 +50,9 @@ def collect(
         progress: show a progress bar.
 
     Returns:
-        the dataset of design.md: ``taps[orientation, step, sample, taxel]`` (uint8) with
-        coordinates ``orientation_deg``, ``displacement_mm``, ``sample`` and ``taxel``, and the
-        table position of every tap in ``x_mm`` and ``y_mm`` ``[orientation, step]``.
+        the dataset of `collection_dataset`.
     """
-    angles, displacements = classes.angles_deg, classes.displacements_mm
-    targets = np.array(
-        [[stimulus.point(a, d - classes.edge_mm) for d in displacements] for a in angles]
-    )  # [orientation, step, xy]
+    targets = collection_plan(stimulus, classes)
     for x, y in targets.reshape(-1, 2):
         platform.workspace.check(x, y)
 
@@ -63,16 +67,25 @@ def collect(
                     taps = np.empty(targets.shape[:2] + tap.shape, np.uint8)
                 taps[i, j] = tap
             bar.update(len(row))
+    attrs = {"stimulus": repr(stimulus), "platform": repr(platform), **(attrs or {})}
+    return collection_dataset(taps, targets, classes, sample_rate_hz=sample_rate_hz, attrs=attrs)
 
+
+def collection_dataset(taps: np.ndarray, targets: np.ndarray, classes: ClassSpace, *,
+                       sample_rate_hz: float, attrs: dict) -> xr.Dataset:  # fmt: skip
+    """The dataset of design.md from taps ``[orientation, step, sample, taxel]`` (uint8) taken at
+    ``targets`` (`collection_plan`): ``taps`` with coordinates ``orientation_deg``,
+    ``displacement_mm``, ``sample`` and ``taxel``, and the table position of every tap in
+    ``x_mm`` and ``y_mm`` ``[orientation, step]``."""
     return xr.Dataset(
         {
-            "taps": (("orientation", "step", "sample", "taxel"), taps),
+            "taps": (("orientation", "step", "sample", "taxel"), np.asarray(taps, np.uint8)),
             "x_mm": (("orientation", "step"), targets[..., 0]),
             "y_mm": (("orientation", "step"), targets[..., 1]),
         },
         coords={
-            "orientation_deg": ("orientation", angles),
-            "displacement_mm": ("step", displacements),
+            "orientation_deg": ("orientation", classes.angles_deg),
+            "displacement_mm": ("step", classes.displacements_mm),
             "sample": ("sample", np.arange(taps.shape[2])),
             "taxel": ("taxel", np.arange(taps.shape[3])),
         },
@@ -80,8 +93,6 @@ def collect(
             "encoding": ENCODING,
             "sample_rate_hz": sample_rate_hz,
             "edge_mm": classes.edge_mm,
-            "stimulus": repr(stimulus),
-            "platform": repr(platform),
-            **(attrs or {}),
+            **attrs,
         },
     )

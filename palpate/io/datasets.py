@@ -16,17 +16,26 @@ import platformdirs
 import xarray as xr
 
 from palpate.exploration.objects import Circle
-from palpate.io.collection import collect
-from palpate.io.fingertip import FingertipParams, SimulatedFingertip
-from palpate.io.platform import SimulatedPlatform
+from palpate.io.collection import collection_dataset, collection_plan
+from palpate.io.fingertip import FingertipParams, draw_session, simulate_taps
 from palpate.models.classes import ClassSpace
 from palpate.models.data import DatasetError, kind_of, validate
 
-__all__ = ["SPLITS", "DatasetError", "default", "describe", "load", "save", "simulate", "validate"]
+__all__ = [
+    "SPLITS",
+    "DatasetError",
+    "default",
+    "describe",
+    "load",
+    "save",
+    "session_key",
+    "simulate",
+    "validate",
+]
 
 SPLITS = ("train", "test")
 # Bump when the simulator changes in a way its parameters do not show, to invalidate caches.
-SIMULATOR_VERSION = 1
+SIMULATOR_VERSION = 2
 
 
 def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> Path:
@@ -60,6 +69,12 @@ def _split_key(seed: int, split: str):
     return jax.random.fold_in(jax.random.PRNGKey(seed), SPLITS.index(split))
 
 
+def session_key(seed: int, split: str):
+    """The PRNG key of the simulated session that collected ``split``: each split is a session
+    of its own, as the paper's two collections were."""
+    return jax.random.fold_in(_split_key(seed, split), 1)
+
+
 def simulate(
     split: str,
     seed: int = 0,
@@ -67,13 +82,30 @@ def simulate(
     classes: ClassSpace = ClassSpace(),
     params: FingertipParams = FingertipParams(),
     stimulus: Circle = Circle(),
-    progress: bool = True,
 ) -> xr.Dataset:
-    """Collect a dataset on the simulated rig; ``split`` and ``seed`` fix its noise."""
-    platform = SimulatedPlatform(_split_key(seed, split), SimulatedFingertip(params), stimulus)
-    return collect(platform, stimulus, classes, sample_rate_hz=params.rate_hz,
-                   attrs={"split": split, "seed": seed},
-                   progress=progress)  # fmt: skip
+    """Collect a dataset on the simulated rig: the procedure of `collect` (the same plan, the
+    same dataset), in one session of its own (`session_key`) and one batch.
+
+    The rig believes the object lies at ``stimulus``; it lies where the session placed it, so
+    the recorded displacements are off by the placement along each radius, as on a real rig.
+    """
+    session = draw_session(params, session_key(seed, split))
+    targets = collection_plan(stimulus, classes)
+    dx, dy = (float(v) for v in session.placement_mm)
+    placed = stimulus._replace(centre_x_mm=stimulus.centre_x_mm + dx,
+                               centre_y_mm=stimulus.centre_y_mm + dy)  # fmt: skip
+    xy = targets.reshape(-1, 2).astype(np.float32)
+    poses = jax.vmap(placed.edge_pose)(xy[:, 0], xy[:, 1])
+    grid = targets.shape[:2]
+    taps = simulate_taps(params, _split_key(seed, split), poses.angle_deg.reshape(grid),
+                         poses.offset_mm.reshape(grid), session)  # fmt: skip
+    attrs = {"split": split, "seed": seed, "stimulus": repr(stimulus),
+             "platform": "simulated rig (palpate.io.datasets.simulate)",
+             "sensor": repr(params), "session_rest_counts": np.asarray(session.rest_counts),
+             "session_taxel_gain": np.asarray(session.taxel_gain),
+             "session_placement_mm": np.asarray(session.placement_mm)}  # fmt: skip
+    return collection_dataset(np.asarray(taps), targets, classes, sample_rate_hz=params.rate_hz,
+                              attrs=attrs)  # fmt: skip
 
 
 def cache_dir() -> Path:
@@ -81,7 +113,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get("PALPATE_CACHE_DIR") or platformdirs.user_cache_dir("palpate"))
 
 
-def default(split: str, seed: int = 0, *, progress: bool = True) -> xr.Dataset:
+def default(split: str, seed: int = 0) -> xr.Dataset:
     """The built-in simulated dataset ``split`` ("train" or "test"), built once and cached.
 
     The cache file's name carries a fingerprint of everything that shapes the data, so a change
@@ -93,7 +125,7 @@ def default(split: str, seed: int = 0, *, progress: bool = True) -> xr.Dataset:
     path = cache_dir() / f"{split}-seed{seed}-{fingerprint}.nc"
     if path.is_file():
         return load(path)
-    ds = simulate(split, seed, progress=progress)
+    ds = simulate(split, seed)
     save(ds, path)
     return ds
 

@@ -7,7 +7,12 @@ indentation), the foam spreads that pressure sideways (a Gaussian of ``foam_spre
 taxel integrates it over its 4 mm disc. The capacitive reading saturates with pressure and the
 MTB firmware reports it inverted: about 244 at rest, lower under load, 8 bits.
 
-Everything is a pure function of ``(params, key, pose)``: the same key gives the same tap.
+A *session* (`FingertipSession`, drawn by `draw_session`) is what changes when the fingertip is
+re-mounted or hours pass: each taxel's rest level and gain, and where the object lies on the
+table. Every collection is one session, so a training and a test collection differ as two real
+ones do.
+
+Everything is a pure function of ``(params, session, key, pose)``: the same key gives the same tap.
 """
 
 from __future__ import annotations
@@ -23,7 +28,10 @@ from palpate.exploration.objects import EdgePose
 
 __all__ = [
     "FingertipParams",
+    "FingertipSession",
     "SimulatedFingertip",
+    "draw_session",
+    "nominal_session",
     "simulate_taps",
     "taxel_positions_mm",
     "taxel_pressure",
@@ -37,6 +45,8 @@ _DEPTH_LEVELS = 16
 
 class FingertipParams(NamedTuple):
     """Parameters of the simulated fingertip; the defaults describe one particular fingertip.
+    Those the paper does not fix (noise, jitter, press, foam, session spreads) are calibrated to
+    its Figure 5 (`palpate.analysis.calibration`; `palpate calibrate`, reports/calibration/).
 
     Geometry:
         gui_to_mm: scale from skin-GUI units to mm (2.7/15.3 is an assumption: it makes the
@@ -62,21 +72,25 @@ class FingertipParams(NamedTuple):
         rest_counts: per-taxel reading with no load (firmware default 244).
         baseline_sd_counts: per-tap drift of each taxel's rest reading.
         noise_sd_counts: white noise on every sample, before 8-bit quantisation.
+    Session (what a re-mount or another day changes; see `draw_session`):
+        session_rest_sd_counts: s.d. of each taxel's rest level from session to session.
+        session_gain_sd: relative s.d. of each taxel's gain from session to session.
+        session_placement_sd_mm: s.d. of the object's placement on the table, per axis.
     """
 
     gui_to_mm: float = 2.7 / 15.3
     taxel_radius_mm: float = 2.0
     tip_radius_mm: float = 16.0
-    foam_spread_mm: float = 0.8
+    foam_spread_mm: float = 1.2
     quadrature_mm: float = 0.5
-    depth_mm: float = 1.5
-    depth_sd_mm: float = 0.02
-    placement_sd_mm: float = 0.02
+    depth_mm: float = 1.0171962350511228
+    depth_sd_mm: float = 0.014082628585217907
+    placement_sd_mm: float = 0.005586377696649808
     rate_hz: float = 50.0
     n_samples: int = 100
     rest_s: float = 0.2
-    press_s: float = 0.3
-    hold_s: float = 1.0
+    press_s: float = 0.2469581252147343
+    hold_s: float = 1.4042058298822706
     onset_sd_s: float = 0.02
     full_scale_counts: float = 170.0
     saturation_mm: float = 0.6
@@ -86,12 +100,52 @@ class FingertipParams(NamedTuple):
     rest_counts: tuple[float, ...] = (
         244.0, 241.0, 243.0, 238.0, 245.0, 240.0, 244.0, 236.0, 242.0, 239.0, 244.0, 237.0,
     )  # fmt: skip
-    baseline_sd_counts: float = 1.0
-    noise_sd_counts: float = 1.0
+    baseline_sd_counts: float = 0.4608096262437289
+    noise_sd_counts: float = 0.4550932029400484
+    session_rest_sd_counts: float = 1.153319588245561
+    session_gain_sd: float = 0.00441562239133975
+    session_placement_sd_mm: float = 0.007848743755951626
 
     @property
     def n_taxels(self) -> int:
         return len(TAXEL_X_GUI)
+
+
+class FingertipSession(NamedTuple):
+    """One mounting of the fingertip on the rig: what stays fixed within a collection and changes
+    between two.
+
+    Attributes:
+        rest_counts: ``[n_taxels]`` each taxel's reading with no load.
+        taxel_gain: ``[n_taxels]`` each taxel's gain.
+        placement_mm: ``[2]`` where the object lies, from where the rig believes it lies (x, y).
+    """
+
+    rest_counts: jnp.ndarray
+    taxel_gain: jnp.ndarray
+    placement_mm: jnp.ndarray
+
+
+def nominal_session(params: FingertipParams) -> FingertipSession:
+    """The fingertip exactly as its parameters describe it: no session spread."""
+    return FingertipSession(
+        jnp.asarray(params.rest_counts, jnp.float32),
+        jnp.asarray(params.taxel_gain, jnp.float32),
+        jnp.zeros(2, jnp.float32),
+    )
+
+
+def draw_session(params: FingertipParams, key) -> FingertipSession:
+    """A session: rest levels, gains and the object's placement drawn about the nominal ones with
+    the parameters' session spreads."""
+    k_rest, k_gain, k_place = jax.random.split(key, 3)
+    nominal = nominal_session(params)
+    n = params.n_taxels
+    return FingertipSession(
+        nominal.rest_counts + params.session_rest_sd_counts * jax.random.normal(k_rest, (n,)),
+        nominal.taxel_gain * (1.0 + params.session_gain_sd * jax.random.normal(k_gain, (n,))),
+        params.session_placement_sd_mm * jax.random.normal(k_place, (2,)),
+    )  # fmt: skip
 
 
 def taxel_positions_mm(params: FingertipParams) -> np.ndarray:
@@ -155,7 +209,7 @@ def taxel_pressure(params: FingertipParams, angle_deg, offset_mm, depth_mm, onse
     return (1.0 - frac) * table[lower] + frac * table[lower + 1]
 
 
-def _one_tap(params: FingertipParams, key, angle_deg, offset_mm):
+def _one_tap(params: FingertipParams, session: FingertipSession, key, angle_deg, offset_mm):
     k_depth, k_place, k_onset, k_base, k_noise = jax.random.split(key, 5)
     pressure = taxel_pressure(
         params,
@@ -165,15 +219,15 @@ def _one_tap(params: FingertipParams, key, angle_deg, offset_mm):
         params.rest_s + params.onset_sd_s * jax.random.normal(k_onset),
     )
     response = params.full_scale_counts * (1.0 - jnp.exp(-pressure / params.saturation_mm))
-    rest = jnp.asarray(params.rest_counts)
+    rest = session.rest_counts
     rest = rest + params.baseline_sd_counts * jax.random.normal(k_base, rest.shape)
     noise = params.noise_sd_counts * jax.random.normal(k_noise, pressure.shape)
-    counts = rest - jnp.asarray(params.taxel_gain) * response + noise
+    counts = rest - session.taxel_gain * response + noise
     return jnp.clip(jnp.round(counts), 0, 255).astype(jnp.uint8)
 
 
-@partial(jax.jit, static_argnums=0)
-def simulate_taps(params: FingertipParams, key, angle_deg, offset_mm):
+def simulate_taps(params: FingertipParams, key, angle_deg, offset_mm,
+                  session: FingertipSession | None = None):  # fmt: skip
     """Simulated taps at edge poses.
 
     Args:
@@ -181,30 +235,43 @@ def simulate_taps(params: FingertipParams, key, angle_deg, offset_mm):
         key: PRNG key; each pose gets its own subkey.
         angle_deg: edge orientations ``[...]`` (degrees).
         offset_mm: signed distances of the sensor's centre past the edge ``[...]`` (mm).
+        session: the fingertip's session (`nominal_session` if None); its placement is the
+            platform's concern, not the tap's (the pose is where the sensor really is).
 
     Returns:
         raw counts ``[..., n_samples, n_taxels]``, uint8.
     """
+    session = nominal_session(params) if session is None else session
+    return _simulate_taps(params, session, key, angle_deg, offset_mm)
+
+
+@partial(jax.jit, static_argnums=0)
+def _simulate_taps(params: FingertipParams, session: FingertipSession, key, angle_deg, offset_mm):
     angle_deg, offset_mm = jnp.broadcast_arrays(
         jnp.asarray(angle_deg, jnp.float32), jnp.asarray(offset_mm, jnp.float32)
     )
     shape = angle_deg.shape
     keys = jax.random.split(key, max(int(np.prod(shape)), 1))[: int(np.prod(shape))]
-    taps = jax.vmap(partial(_one_tap, params))(keys, angle_deg.ravel(), offset_mm.ravel())
+    taps = jax.vmap(partial(_one_tap, params, session))(keys, angle_deg.ravel(), offset_mm.ravel())
     return taps.reshape(*shape, params.n_samples, params.n_taxels)
 
 
 class SimulatedFingertip:
-    """A `Sensor` that simulates the fingertip at the pose it is given."""
+    """A `Sensor` that simulates the fingertip, in one session, at the pose it is given."""
 
-    def __init__(self, params: FingertipParams | None = None):
+    def __init__(
+        self, params: FingertipParams | None = None, session: FingertipSession | None = None
+    ):
         self.params = FingertipParams() if params is None else params
+        self.session = nominal_session(self.params) if session is None else session
         self.n_samples = self.params.n_samples
         self.n_taxels = self.params.n_taxels
 
     def tap(self, key, pose: EdgePose) -> np.ndarray:
         """One tap at ``pose``: raw counts ``[n_samples, n_taxels]``, uint8."""
-        return np.asarray(simulate_taps(self.params, key, pose.angle_deg, pose.offset_mm))
+        return np.asarray(
+            simulate_taps(self.params, key, pose.angle_deg, pose.offset_mm, self.session)
+        )
 
     def __repr__(self) -> str:
         return f"SimulatedFingertip({self.params!r})"

@@ -17,10 +17,12 @@ import uuid
 from typing import Protocol
 
 import can
+import jax
 import numpy as np
 
 from palpate.io.can import SkinId, encode_samples
 from palpate.io.can_fingertip import CanFingertip
+from palpate.io.fingertip import FingertipParams, SimulatedFingertip, draw_session
 from palpate.io.platform import SimulatedPlatform
 from palpate.io.protocols import Workspace, WorkspaceError
 from palpate.io.rcx import RcxAxes
@@ -205,7 +207,9 @@ class RigPlatform:
 def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed: int = 0,
                   skin: SkinId = SkinId(), listeners=(), timeout_s: float = 1.0):  # fmt: skip
     """The whole rig on one machine, as a context manager yielding a `RigPlatform`: a
-    `SimulatedPlatform` (``key``, ``stimulus``, ``start_mm``) moves, its taps go out as CAN
+    `SimulatedPlatform` (``key``, ``stimulus``, ``start_mm``) moves, its fingertip in a session
+    of its own (drawn from ``key``: a live session is another mounting than the training
+    collection's), its taps go out as CAN
     frames on a virtual bus of their own (``fault_rate`` and ``seed``: `PublishingTapper`), and a
     `CanFingertip` (``skin``, ``listeners``, ``timeout_s``) reads them back."""
     channel = f"palpate-{uuid.uuid4().hex}"
@@ -214,7 +218,9 @@ def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed
     buses = [can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
              for _ in range(2)]  # fmt: skip
     try:
-        world = SimulatedPlatform(key, stimulus=stimulus, start_mm=start_mm)
+        params = FingertipParams()
+        fingertip = SimulatedFingertip(params, draw_session(params, jax.random.fold_in(key, 1)))
+        world = SimulatedPlatform(key, fingertip, stimulus=stimulus, start_mm=start_mm)
         sensor = CanFingertip(buses[1], skin, listeners=listeners, timeout_s=timeout_s)
         try:
             tapper = PublishingTapper(buses[0], world.tap, skin, fault_rate=fault_rate, seed=seed)

@@ -91,6 +91,13 @@ class ClassSpace(NamedTuple):
         k = jnp.floor(jnp.asarray(displacement_mm) / self.position_step_mm).astype(int)
         return jnp.clip(k, 0, self.n_positions - 1)
 
+    def off_band(self, offset_mm):
+        """Whether a sensor ``offset_mm`` past the edge is off the explored band (further than
+        ``edge_mm`` over the object or than the band's rest over air): there the taps are those
+        of the band's ends, and the pose's class is not what the sensor perceives. Arrays."""
+        displacement = np.asarray(offset_mm) + self.edge_mm
+        return (displacement < 0.0) | (displacement > self.band_mm)
+
     def class_of(self, angle_deg, displacement_mm):
         """Class index of a pose given in physical units."""
         return self.index(self.position_class_of(displacement_mm), self.angle_class_of(angle_deg))

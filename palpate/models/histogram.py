@@ -38,10 +38,11 @@ class HistogramLikelihood(TapLikelihood):
 
     Args:
         n_bins: uniform bins per taxel (the paper: 100).
-        pseudo_count: added to every bin before normalising (the mean of a symmetric Dirichlet
-            posterior), so an empty bin is unlikely but never impossible. The default, 0.01 a
-            bin, is the weight of one observation spread over 100 bins: small next to the 500
-            training samples of a class, so it barely blurs the histograms.
+        pseudo_count: added to every bin before normalising (the posterior predictive of a
+            symmetric Dirichlet prior, this its concentration per bin), so an empty bin is
+            unlikely but never impossible. The paper gives none; the default is calibrated with
+            the simulated world (`palpate.analysis.calibration`): a reading in a bin its class
+            never saw costs ``log(count / pseudo_count)``, most of what a tap's evidence is.
         bin_range: ``"global"``: the bins span the training values of all taxels together;
             ``"taxel"``: each taxel's own range, finer for taxels that move little. Test values
             outside the range fall in the end bins.
@@ -50,8 +51,8 @@ class HistogramLikelihood(TapLikelihood):
 
     name = "histogram"
 
-    def __init__(self, n_bins: int = 100, pseudo_count: float = 0.01, bin_range: str = "global",
-                 reduction: str = "mean"):  # fmt: skip
+    def __init__(self, n_bins: int = 100, pseudo_count: float = 0.0006248065226644652,
+                 bin_range: str = "global", reduction: str = "mean"):  # fmt: skip
         super().__init__(reduction)
         if bin_range not in BIN_RANGES:
             raise ValueError(f"bin_range must be one of {BIN_RANGES}, got {bin_range!r}")

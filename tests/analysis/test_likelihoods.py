@@ -13,7 +13,7 @@ SMALL = ClassSpace(n_angles=8, n_positions=6, position_step_mm=3.0, steps_per_po
 
 @pytest.fixture(scope="module")
 def small_pair():
-    return tuple(datasets.simulate(split, seed=2, classes=SMALL, progress=False)
+    return tuple(datasets.simulate(split, seed=2, classes=SMALL)
                  for split in datasets.SPLITS)  # fmt: skip
 
 
@@ -27,7 +27,7 @@ def test_class_errors_wrap_around_the_circle():
 def test_comparison_matches_a_direct_computation(small_pair):
     train, test = small_pair
     likelihoods = [HistogramLikelihood(), GaussianLikelihood(covariance="full")]
-    table = compare_likelihoods(train, test, likelihoods, SMALL, batch=7, progress=False)
+    table = compare_likelihoods(train, test, likelihoods, SMALL, batch=7)
     assert list(table.index) == ["histogram", "gaussian-full"]
     assert list(table.columns) == ["fit_s", "held_out_log_lik", "held_out_log_lik_se",
                                    "angle_error_deg", "angle_error_deg_se", "position_error_mm",
@@ -71,4 +71,4 @@ def test_comparison_is_written_as_csv_and_json(tmp_path):
 
 def test_unknown_likelihood_is_refused_before_fitting(small_pair):
     with pytest.raises(ValueError, match="unknown likelihood 'kde'"):
-        compare_likelihoods(*small_pair, ["kde"], SMALL, progress=False)
+        compare_likelihoods(*small_pair, ["kde"], SMALL)

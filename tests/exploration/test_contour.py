@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from palpate.adaptation import Active
-from palpate.exploration import Circle, follow_contour, run_experiment
+from palpate.exploration import Circle, DatasetEnvironment, follow_contour, run_experiment
 from palpate.exploration.contour import follow_edges, start_position
-from palpate.models import ClassSpace
+from palpate.models import ClassSpace, HistogramLikelihood
 
 SPACE = ClassSpace()
 CIRCLE = Circle()
@@ -30,7 +30,7 @@ def run(key, threshold, observe=oracle, **kwargs):
 @pytest.mark.parametrize("seed", range(5))
 def test_repositioning_moves_by_u_fix_minus_u_hat_along_the_normal(seed):
     key = jax.random.PRNGKey(seed)
-    start = start_position(jax.random.split(key)[0], CIRCLE, SPACE)
+    start = start_position(jax.random.split(key)[0], CIRCLE)
     first = CIRCLE.edge_pose(*start)
     record = run(key, 1.0)  # never decides: tap, move, tap
     moved = 9 - int(SPACE.position_class_of(first.offset_mm + SPACE.edge_mm))
@@ -74,23 +74,27 @@ def test_experiment_equals_a_plain_loop_over_runs(fitted):
             np.testing.assert_allclose(got.x_mm, record.x_mm, rtol=1e-6)
 
 
-def test_the_paper_experiment_on_the_default_data(fitted):
-    """Section 4.1 in small: errors fall and reaction times rise with the threshold."""
-    likelihood, params, environment = fitted
+def test_the_paper_experiment_on_the_default_data(default_pair):
+    """Section 4.1 in small, with the paper's histogram on the default sessions: errors fall and
+    reaction times rise with the threshold (runs start within the central half of the band);
+    past beta = 0.5 the error levels off (within a class)."""
+    likelihood = HistogramLikelihood()
+    params, environment = likelihood.fit(default_pair[0]), DatasetEnvironment(default_pair[1])
     results = run_experiment(likelihood, params, environment, thresholds=[0.0, 0.5, 0.99],
-                             n_runs=12, n_decisions=24, progress=False)  # fmt: skip
+                             n_runs=12, n_decisions=24, start_spread_mm=4.5,
+                             progress=False)  # fmt: skip
     mean = results.mean(("run", "decision")).isel(strategy=0)
     angle, position, taps = (mean[v].values for v in ("angle_error_deg", "position_error_mm",
                                                        "taps"))  # fmt: skip
     assert np.all(results.taps.sel(threshold=0.0) == 1)
-    assert angle[0] > angle[1] >= angle[2] and position[0] > position[2]
+    assert angle[0] > 2 * max(angle[1], angle[2]) and position[0] > position[2]
     assert taps[0] < taps[1] < taps[2]
-    assert angle[2] < 10 and position[2] < 0.5 and 3 <= taps[2] <= 15
+    assert angle[2] < 25 and position[2] < 2.0 and 5 <= taps[2] <= 45
     offset = np.abs(results.true_offset_mm.isel(strategy=0))
     assert float(offset.sel(threshold=0.99).median()) < 1.5  # on the edge all the way round
-    # beta = 0 loses the contour: far more decisions with the edge out of the taxels' reach
-    lost = (offset > 4.5).mean(("run", "decision"))
-    assert float(lost.sel(threshold=0.0)) > 0.1 > float(lost.sel(threshold=0.99))
+    # beta = 0 loses the contour: more decisions off the band, the sensor further from the edge
+    lost = results.lost.isel(strategy=0).mean(("run", "decision"))
+    assert float(lost.sel(threshold=0.0)) > float(lost.sel(threshold=0.99))
     assert float(offset.sel(threshold=0.0).mean()) > 2.5 * float(offset.sel(threshold=0.99).mean())
 
 
@@ -121,3 +125,25 @@ def test_follow_edges_keeps_the_offset_from_one_edge_to_the_next():
                             max_taps=2, u_fix=9, start_offset_mm=1.3))(jax.random.PRNGKey(0),
                                                                        1.0, angles)  # fmt: skip
     np.testing.assert_allclose(moved.true_offset_mm, 0.3, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "start_offset_mm, lost",
+    [(0.0, False), (-8.99, False), (8.99, False), (-9.01, True), (9.01, True), (30.0, True)],
+)
+def test_a_decision_is_lost_off_the_band(start_offset_mm, lost):
+    """Constructed paths: straight edges with the sensor kept at a known offset (one tap a
+    decision, no repositioning). The band runs from 9 mm over the object to 9 mm over air."""
+    record = jax.jit(partial(follow_edges, observe=oracle, strategy=Active(), classes=SPACE,
+                             max_taps=1, u_fix=9, start_offset_mm=start_offset_mm))(
+        jax.random.PRNGKey(0), 0.0, jax.numpy.array([10.0, 200.0]))  # fmt: skip
+    np.testing.assert_array_equal(SPACE.off_band(record.true_offset_mm), [lost, lost])
+
+
+def test_results_record_lost_decisions(fitted):
+    likelihood, params, environment = fitted
+    results = run_experiment(likelihood, params, environment, thresholds=[0.0], n_runs=4,
+                             n_decisions=30, progress=False)  # fmt: skip
+    displacement = results.true_offset_mm + SPACE.edge_mm
+    expected = (displacement < 0) | (displacement > SPACE.band_mm)
+    np.testing.assert_array_equal(results.lost, expected)

@@ -20,20 +20,26 @@ def which_step(environment, tap):
     return tuple(matches[0])
 
 
-def test_dataset_taps_come_from_the_pose_class(environment):
+@pytest.mark.parametrize("offset_mm, nearest", [(0.3, 46), (0.21, 46), (-2.05, 35), (-8.99, 1),
+                                                (25.0, 88), (-30.0, 1), (8.79, 88)])  # fmt: skip
+def test_dataset_taps_come_from_the_steps_nearest_the_pose(environment, offset_mm, nearest):
+    """Displacement 9 + offset (clamped to 0-17.8 mm) -> the nearest recorded step and one
+    either side (steps of 0.2 mm; at the band's ends the window moves inward)."""
     steps = set()
-    for i in range(30):
-        tap = environment.tap(jax.random.PRNGKey(i), 81.0, 0.3)  # angle class 16, displacement 9.3
+    for i in range(40):
+        tap = environment.tap(jax.random.PRNGKey(i), 81.0, offset_mm)  # angle class 16
         orientation, step = which_step(environment, tap)
-        assert orientation == 16 and step // 5 == 9
+        assert orientation == 16
         steps.add(step)
-    assert len(steps) > 2  # drawn among the class's five recorded taps, not always the same
+    assert steps == {nearest - 1, nearest, nearest + 1}
 
 
-@pytest.mark.parametrize("offset_mm, position_class", [(25.0, 17), (-30.0, 0), (8.79, 17)])
-def test_dataset_poses_are_clamped_to_the_band(environment, offset_mm, position_class):
-    _, step = which_step(environment, environment.tap(jax.random.PRNGKey(0), 0.0, offset_mm))
-    assert step // 5 == position_class
+def test_dataset_environment_takes_any_window_of_nearest_steps(default_pair):
+    one = DatasetEnvironment(default_pair[1], n_nearest=1)
+    taps = {which_step(one, one.tap(jax.random.PRNGKey(i), 0.0, 0.3))[1] for i in range(10)}
+    assert taps == {46}
+    with pytest.raises(ValueError, match="n_nearest"):
+        DatasetEnvironment(default_pair[1], n_nearest=0)
 
 
 def test_simulated_poses_are_clamped_to_the_band():

@@ -10,7 +10,7 @@ SMALL = ClassSpace(n_angles=6, n_positions=6, position_step_mm=3.0, steps_per_po
 
 @pytest.fixture(scope="module")
 def small():
-    return datasets.simulate("train", seed=0, classes=SMALL, progress=False)
+    return datasets.simulate("train", seed=0, classes=SMALL)
 
 
 def test_save_load_round_trip(tmp_path, small):
@@ -22,10 +22,10 @@ def test_save_load_round_trip(tmp_path, small):
 
 
 def test_same_seed_same_data_other_seed_or_split_other_data(small):
-    again = datasets.simulate("train", seed=0, classes=SMALL, progress=False)
+    again = datasets.simulate("train", seed=0, classes=SMALL)
     np.testing.assert_array_equal(again["taps"], small["taps"])
-    other_seed = datasets.simulate("train", seed=1, classes=SMALL, progress=False)
-    other_split = datasets.simulate("test", seed=0, classes=SMALL, progress=False)
+    other_seed = datasets.simulate("train", seed=1, classes=SMALL)
+    other_split = datasets.simulate("test", seed=0, classes=SMALL)
     for other in (other_seed, other_split):
         differing = (other["taps"].values != small["taps"].values).mean()
         assert differing > 0.3  # the noise differs everywhere, not in a few taps
@@ -94,11 +94,11 @@ def test_unknown_split_is_refused():
 
 
 def test_default_is_built_once_and_cached(simulated_dir):
-    train = datasets.default("train", progress=False)
+    train = datasets.default("train")
     cached = list(datasets.cache_dir().glob("train-seed0-*.nc"))
     assert len(cached) == 1
     mtime = cached[0].stat().st_mtime_ns
-    np.testing.assert_array_equal(datasets.default("train", progress=False)["taps"], train["taps"])
+    np.testing.assert_array_equal(datasets.default("train")["taps"], train["taps"])
     assert cached[0].stat().st_mtime_ns == mtime  # served from the cache, not rebuilt
     # the CLI's seed-0 collection is the same data as the built-in default
     cli = datasets.load(simulated_dir / "train.nc")
@@ -133,3 +133,16 @@ def test_a_bad_session_names_the_problem(tmp_path, corrupt, message):
     path = write(corrupt(_session()), tmp_path / "bad.nc")
     with pytest.raises(DatasetError, match=f"not a valid tap session:\n- .*{message}"):
         datasets.load(path)
+
+
+def test_train_and_test_are_two_sessions(default_pair):
+    """Air taps of the two default collections differ per taxel by more than the noise within
+    one session: each collection has its own rest levels (and gains, and object placement)."""
+    train, test = (ds["taps"].values[:, -10:].astype(float) for ds in default_pair)  # in air
+    within = train.reshape(-1, 12).std(0)  # every air sample of one session: noise and jitter
+    between = np.abs(train.mean((0, 1, 2)) - test.mean((0, 1, 2)))
+    standard_error = within / np.sqrt(train[..., 0].size)
+    assert (between > 5 * standard_error).all()  # no taxel rests at the same level in both
+    sessions = [np.asarray(ds.attrs["session_rest_counts"]) for ds in default_pair]
+    np.testing.assert_allclose(train.mean((0, 1, 2)) - test.mean((0, 1, 2)),
+                               sessions[0] - sessions[1], atol=0.2)  # fmt: skip

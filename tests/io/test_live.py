@@ -58,7 +58,7 @@ def test_the_live_loop_takes_the_decisions_of_the_simulated_experiment(fitted, n
         u_fix=perception.u_fix,
     )  # fmt: skip
     k_start, _ = jax.random.split(key)  # follow_contour's start
-    start = np.asarray(start_position(k_start, contour, environment.classes), float)
+    start = np.asarray(start_position(k_start, contour), float)
     decisions = run_live(PosePlatform(environment, contour, start), perception, n_decisions=8)
     np.testing.assert_array_equal([d.angle_deg for d in decisions], record.angle_class * 5.0)
     np.testing.assert_array_equal([d.taps for d in decisions], record.taps)

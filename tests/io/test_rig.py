@@ -103,8 +103,12 @@ def test_the_simulated_rig_reads_back_the_taps_it_publishes():
         rig.move_to(*circle.point(30.0, 2.0))
         taps.append(rig.tap())
         assert sum(rig.sensor.dropped.values()) == 0 and rig.tapper.spoilt == 0
+        fingertip = rig.axes.sensor
+    # a session of its own, not the nominal fingertip's
+    shift = np.asarray(fingertip.session.rest_counts) - fingertip.params.rest_counts
+    assert np.abs(shift).min() > 0
     # the same taps as the simulated platform gives directly, byte for byte
-    world = SimulatedPlatform(key, stimulus=circle, start_mm=circle.point(30.0, 0.0))
+    world = SimulatedPlatform(key, fingertip, stimulus=circle, start_mm=circle.point(30.0, 0.0))
     direct = [world.tap() for _ in range(3)]
     world.move_to(*circle.point(30.0, 2.0))
     direct.append(world.tap())

@@ -75,12 +75,12 @@ SMALL = ClassSpace(n_angles=4, n_positions=3, position_step_mm=6.0, steps_per_po
 
 @pytest.fixture(scope="module")
 def small_train():
-    return datasets.simulate("train", seed=3, classes=SMALL, progress=False)
+    return datasets.simulate("train", seed=3, classes=SMALL)
 
 
 @pytest.fixture(scope="module")
 def small_test():
-    return datasets.simulate("test", seed=3, classes=SMALL, progress=False)["taps"].values[:, ::3]
+    return datasets.simulate("test", seed=3, classes=SMALL)["taps"].values[:, ::3]
 
 
 def test_histogram_equals_a_per_sample_loop(small_train, small_test):
@@ -119,7 +119,8 @@ def test_gaussian_equals_scipy_per_sample(covariance, small_train, small_test):
             gaussian = scipy.stats.multivariate_normal(raw[a, k].mean(0), cov)
             expected.append(gaussian.logpdf(tap).sum())
     got = np.asarray(likelihood.log_likelihood(params, tap))
-    np.testing.assert_allclose(got, expected, rtol=2e-5)
+    # float32 sufficient statistics of 100 samples: a few float32 ulps of the sums of squares
+    np.testing.assert_allclose(got, expected, rtol=5e-5)
 
 
 def test_mixture_equals_scipy_per_sample_and_em_improves_the_fit(small_train, small_test):

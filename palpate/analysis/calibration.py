@@ -1,0 +1,315 @@
+"""Calibration of the simulated world to the paper's Figure 5 (active perception only).
+
+The free parameters are those the paper does not fix: the fingertip's noise, jitter, press and
+foam, its session spreads, and the histogram's smoothing. Each has a range that is physically
+plausible for an iCub fingertip on this rig (`FREE`, with the reason for each range). The
+objective compares active perception's mean errors and reaction time with the paper's anchors
+(`ANCHORS`) on a log scale, and penalises decisions capped at ``max_taps`` and errors that rise
+with the threshold. Every evaluation uses the same datasets' seed and the same run keys (common
+random numbers), so the objective is a deterministic function of the parameters and a search
+compares parameters, not noise. The search is designed: a fixed start (`INITIAL`) and a
+scrambled Sobol design over the ranges, then Nelder-Mead from the best of them, all in the unit
+cube of the ranges. It is deterministic: its output is the committed defaults exactly.
+
+The adaptive strategies are never looked at here: Figures 7-9 stay a prediction.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import numpy as np
+import pandas as pd
+import xarray as xr
+from scipy import optimize, stats
+from tqdm.auto import tqdm
+
+from palpate.exploration import DatasetEnvironment, run_experiment
+from palpate.exploration.contour import START_SPREAD_MM
+from palpate.io import datasets
+from palpate.io.fingertip import FingertipParams
+from palpate.models import HistogramLikelihood
+
+__all__ = [
+    "ANCHORS",
+    "CALIBRATION_THRESHOLDS",
+    "FREE",
+    "INITIAL",
+    "Anchor",
+    "Calibration",
+    "Free",
+    "calibrate",
+    "defaults",
+    "measure",
+    "objective",
+    "session_ablation",
+    "world",
+]
+
+CALIBRATION_THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 0.99)
+
+
+class Anchor(NamedTuple):
+    """A number read off the paper's Figure 5 (active perception, mean over the task)."""
+
+    threshold: float
+    value: str  # a variable of the results
+    paper: float
+    floor: float  # added to both sides of the log ratio, so a zero error is finite
+
+
+ANCHORS = (
+    Anchor(0.0, "angle_error_deg", 43.0, 0.5),
+    Anchor(0.0, "position_error_mm", 7.5, 0.05),
+    Anchor(0.0, "taps", 1.0, 0.0),
+    Anchor(0.99, "angle_error_deg", 5.0, 0.5),
+    Anchor(0.99, "position_error_mm", 0.18, 0.05),
+    Anchor(0.99, "taps", 5.0, 0.0),  # Figure 5C: angle decisions
+    Anchor(0.99, "taps", 8.0, 0.0),  # Figure 5D: position; one reaction time serves both
+)
+
+
+class Free(NamedTuple):
+    """A free parameter: its name, its plausible range, whether it is searched on a log scale,
+    why that range, and where it lives: ``fingertip`` (`FingertipParams`), ``histogram``
+    (`HistogramLikelihood`) or ``start`` (`palpate.exploration.contour.START_SPREAD_MM`)."""
+
+    name: str
+    low: float
+    high: float
+    log: bool
+    reason: str
+    where: str = "fingertip"
+
+
+FREE = (
+    Free("noise_sd_counts", 0.27, 0.46, False,
+         "white noise: the real iCub rest readings' within-trial s.d. (shared/data)"),
+    Free("baseline_sd_counts", 0.33, 0.85, False,
+         "per-tap drift of a rest level: the real readings' trial-to-trial s.d."),
+    Free("depth_mm", 1.0, 2.0, False, "press beyond contact, on 2 mm of foam"),
+    Free("depth_sd_mm", 0.005, 0.05, True, "z tapper repeatability (an NXT motor on a lever)"),
+    Free("placement_sd_mm", 0.005, 0.03, True, "XY placement per tap: the RCX's ~20 um"),
+    Free("foam_spread_mm", 0.4, 1.2, False, "lateral spread of pressure in 2 mm of foam"),
+    Free("press_s", 0.1, 0.3, False, "ramp of the press within the 2 s tap"),
+    Free("hold_s", 1.0, 1.5, False, "hold within the 2 s tap (rest and ramps take the rest)"),
+    Free("session_rest_sd_counts", 0.33, 1.5, False,
+         "rest level between collections: at least the real trial-to-trial spread"),
+    Free("session_gain_sd", 0.001, 0.02, True,
+         "a taxel's gain between collections (the same mounting, hours apart)"),
+    Free("session_placement_sd_mm", 0.002, 0.03, True,
+         "the object between collections: attached to the table, the robot's ~20 um"),
+    Free("pseudo_count", 1e-10, 1e-1, True,
+         "the histogram's Dirichlet concentration per bin (the paper gives none)", "histogram"),
+    Free("start_spread_mm", 2.25, 9.0, False,
+         "a run starts this far from the edge at most: the paper says only 'random'", "start"),
+)  # fmt: skip
+
+
+# Where the search starts: the result of earlier searches of the same ranges (the first from a
+# point chosen by hand in the sharp, single-mounting corner of the ranges). A fixed start makes
+# `calibrate` a deterministic function of its arguments, so its output is the defaults exactly.
+INITIAL = {
+    "noise_sd_counts": 0.4520100581010238,
+    "baseline_sd_counts": 0.3657235168246164,
+    "depth_mm": 1.7955038045443805,
+    "depth_sd_mm": 0.010368066592709347,
+    "placement_sd_mm": 0.011345431492106463,
+    "foam_spread_mm": 0.8553438720378715,
+    "press_s": 0.1,
+    "hold_s": 1.4851570391327704,
+    "session_rest_sd_counts": 0.4637236061488237,
+    "session_gain_sd": 0.002453533400314487,
+    "session_placement_sd_mm": 0.006017398631485355,
+    "pseudo_count": 1.0134428493419617e-08,
+    "start_spread_mm": 8.72397357968046,
+}
+
+
+def _split(values: dict) -> dict[str, dict]:
+    where = {f.name: f.where for f in FREE}
+    unknown = set(values) - set(where)
+    if unknown:
+        raise ValueError(f"unknown free parameters {sorted(unknown)}; known: {sorted(where)}")
+    groups = {"fingertip": {}, "histogram": {}, "start": {}}
+    for name, value in values.items():
+        groups[where[name]][name] = value
+    return groups
+
+
+def defaults() -> dict:
+    """The free parameters' values now in force (the committed defaults)."""
+    owners = {"fingertip": FingertipParams(), "histogram": HistogramLikelihood()}
+    return {f.name: float(START_SPREAD_MM if f.where == "start" else
+                          getattr(owners[f.where], f.name)) for f in FREE}  # fmt: skip
+
+
+def world(values: dict, seed: int = 0):
+    """The simulated world at ``values`` (free parameters; those of the fingertip and the
+    histogram shape it, the others at their defaults): ``(likelihood, params, environment)``,
+    the histogram fitted
+    on a train session and the environment built from a test session, as `palpate reproduce`
+    builds them."""
+    groups = _split(values)
+    fingertip = FingertipParams()._replace(**groups["fingertip"])
+    likelihood = HistogramLikelihood(**groups["histogram"])
+    train, test = (datasets.simulate(split, seed, params=fingertip) for split in datasets.SPLITS)
+    return likelihood, likelihood.fit(train), DatasetEnvironment(test)
+
+
+def measure(values: dict, *, runs: int = 10, decisions: int = 72, seed: int = 0,
+            thresholds=CALIBRATION_THRESHOLDS) -> xr.Dataset:  # fmt: skip
+    """Active perception in the world at ``values``: per threshold, the mean and standard error
+    over runs of the angle and position errors and taps, and the fractions of decisions capped
+    at ``max_taps`` (``capped``) and lost off the band (``lost``)."""
+    likelihood, params, environment = world(values, seed)
+    start = _split(values)["start"].get("start_spread_mm", START_SPREAD_MM)
+    results = run_experiment(likelihood, params, environment, thresholds=thresholds,
+                             n_runs=runs, n_decisions=decisions, key=jax.random.PRNGKey(seed),
+                             start_spread_mm=start, progress=False).isel(strategy=0)  # fmt: skip
+    per_run = results[["angle_error_deg", "position_error_mm", "taps"]].mean("decision")
+    per_run["capped"] = (~results.decided).mean("decision")
+    per_run["lost"] = results.lost.mean("decision")
+    mean, se = per_run.mean("run"), per_run.std("run", ddof=1) / math.sqrt(runs)
+    return xr.concat([mean, se], dim=xr.DataArray(["mean", "se"], dims="stat"))
+
+
+def objective(curves: xr.Dataset, anchors=ANCHORS, max_capped: float = 0.05) -> float:
+    """Distance of ``curves`` (from `measure`) to the anchors: the sum of squared log ratios,
+    plus (10 x the excess)^2 of any fraction capped over ``max_capped`` at beta <= 0.9, plus
+    (the rise in units of its standard error, beyond 2)^2 where an error rises with beta."""
+    mean, se = curves.sel(stat="mean"), curves.sel(stat="se")
+    total = 0.0
+    for a in anchors:
+        value = float(mean[a.value].sel(threshold=a.threshold, method="nearest"))
+        total += math.log((value + a.floor) / (a.paper + a.floor)) ** 2
+    excess = np.maximum(mean.capped.sel(threshold=mean.threshold <= 0.9).values - max_capped, 0)
+    total += float(((10.0 * excess) ** 2).sum())
+    for name in ("angle_error_deg", "position_error_mm"):
+        rise = mean[name].diff("threshold").values
+        spread = np.hypot(se[name].values[1:], se[name].values[:-1]) + 1e-9
+        total += float((np.maximum(rise / spread - 2.0, 0.0) ** 2).sum())
+    return total
+
+
+class Calibration(NamedTuple):
+    """What `calibrate` found.
+
+    Attributes:
+        values: the best free parameters.
+        parameters: a row per free parameter: its range, where the search started, the value
+            found (which the defaults are) and the reason for the range.
+        anchors: a row per anchor: the paper's value, palpate's at ``values``, their ratio and
+            whether it is within 30 %.
+        curves: `measure` at ``values``.
+        history: every evaluation, its values and objective.
+    """
+
+    values: dict
+    parameters: pd.DataFrame
+    anchors: pd.DataFrame
+    curves: xr.Dataset
+    history: pd.DataFrame
+
+
+def _to_unit(values: dict, free=FREE) -> np.ndarray:
+    """The inverse of `_from_unit`, clipped to the ranges."""
+    u = [(math.log(values[f.name] / f.low) / math.log(f.high / f.low)) if f.log
+         else (values[f.name] - f.low) / (f.high - f.low) for f in free]  # fmt: skip
+    return np.clip(np.asarray(u, float), 0.0, 1.0)
+
+
+def _from_unit(u, free=FREE) -> dict:
+    u = np.clip(np.asarray(u, float), 0.0, 1.0)
+    out = {}
+    for x, f in zip(u, free, strict=True):
+        if f.log:
+            out[f.name] = float(math.exp(math.log(f.low) + x * math.log(f.high / f.low)))
+        else:
+            out[f.name] = float(f.low + x * (f.high - f.low))
+    return out
+
+
+def calibrate(*, n_design: int = 16, n_polish: int = 32, runs: int = 30, decisions: int = 72,
+              seed: int = 0, free=FREE, progress: bool = True) -> Calibration:  # fmt: skip
+    """Search the free parameters' ranges for the world closest to the anchors.
+
+    Args:
+        n_design: points of the scrambled Sobol design (seeded with ``seed``), after
+            `INITIAL`.
+        n_polish: evaluations of Nelder-Mead from the design's best point.
+        runs, decisions: the Monte Carlo size of every evaluation (common random numbers).
+    """
+    rows = []
+    bar = tqdm(total=1 + n_design + n_polish, desc="calibrating", unit="world",
+               disable=not progress)  # fmt: skip
+
+    def evaluate(u):
+        values = _from_unit(u, free)
+        loss = objective(measure(values, runs=runs, decisions=decisions, seed=seed))
+        rows.append({**values, "objective": loss})
+        bar.update()
+        return loss
+
+    sobol = stats.qmc.Sobol(len(free), scramble=True, seed=seed).random(n_design)
+    design = np.vstack([_to_unit(INITIAL, free), sobol])
+    losses = [evaluate(u) for u in design]
+    start = design[int(np.argmin(losses))]
+    optimize.minimize(
+        evaluate,
+        start,
+        method="Nelder-Mead",
+        bounds=[(0.0, 1.0)] * len(free),
+        options={"maxfev": n_polish, "initial_simplex": _simplex(start)},
+    )
+    bar.close()
+    history = pd.DataFrame(rows)
+    best = history.drop(columns="objective").iloc[int(history.objective.argmin())].to_dict()
+    curves = measure(best, runs=runs, decisions=decisions, seed=seed)
+    parameters = pd.DataFrame(
+        [{"parameter": f.name, "low": f.low, "high": f.high, "start": INITIAL[f.name],
+          "calibrated": best[f.name], "reason": f.reason} for f in free]
+    )  # fmt: skip
+    return Calibration(best, parameters, anchor_table(curves), curves, history)
+
+
+def _simplex(start, size: float = 0.15) -> np.ndarray:
+    """A simplex of ``size`` in the unit cube about ``start``, stepping inward at the faces."""
+    steps = np.where(start + size <= 1.0, size, -size)
+    return np.vstack([start, start + np.diag(steps)])
+
+
+def anchor_table(curves: xr.Dataset, anchors=ANCHORS) -> pd.DataFrame:
+    """Each anchor beside palpate's value: ratio, Monte Carlo standard error, within 30 %."""
+    rows = []
+    for a in anchors:
+        sel = curves[a.value].sel(threshold=a.threshold, method="nearest")
+        value, se = float(sel.sel(stat="mean")), float(sel.sel(stat="se"))
+        rows.append({"threshold": a.threshold, "value": a.value, "paper": a.paper,
+                     "palpate": value, "se": se, "ratio": value / a.paper,
+                     "within_30pc": abs(value / a.paper - 1.0) <= 0.3})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+SESSION_SPREADS = ("session_rest_sd_counts", "session_gain_sd", "session_placement_sd_mm")
+
+
+def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72,
+                     seed: int = 0) -> pd.DataFrame:  # fmt: skip
+    """What the differences between two collections cost: active perception at ``values``,
+    then with each session spread set to zero in turn, then with none (train and test the same
+    fingertip, only their noise differs). A row each, the means at every threshold."""
+    cases = {"calibrated": values}
+    cases |= {f"without {name}": values | {name: 0.0} for name in SESSION_SPREADS}
+    cases["one session"] = values | dict.fromkeys(SESSION_SPREADS, 0.0)
+    rows = []
+    for case, v in cases.items():
+        mean = measure(v, runs=runs, decisions=decisions, seed=seed).sel(stat="mean")
+        for threshold in mean.threshold.values:
+            m = mean.sel(threshold=threshold)
+            rows.append({"world": case, "threshold": float(threshold),
+                         **{k: float(m[k]) for k in ("angle_error_deg", "position_error_mm",
+                                                     "taps", "capped", "lost")}})  # fmt: skip
+    return pd.DataFrame(rows)

@@ -1,0 +1,67 @@
+"""palpate's results next to the paper's (Figures 5, 7 and 8) and the decisions lost off the
+band."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+__all__ = ["PAPER", "lost_summary", "next_to_paper"]
+
+# (figure, strategy, threshold or None for the best, quantity, the paper's value, where it says so)
+PAPER = (
+    ("5", "active", 0.0, "angle_error_deg", 43.0, "Figure 5A, beta ~ 0"),
+    ("5", "active", 0.0, "position_error_mm", 7.5, "Figure 5B, beta ~ 0"),
+    ("5", "active", 0.0, "taps", 1.0, "Figure 5C-D, beta ~ 0"),
+    ("5", "active", 0.5, "angle_error_deg", np.nan, "Figure 5A: between, gradual and smooth"),
+    ("5", "active", 0.99, "angle_error_deg", 5.0, "Figure 5A, beta = 0.99"),
+    ("5", "active", 0.99, "position_error_mm", 0.18, "Figure 5B, beta = 0.99"),
+    ("5", "active", 0.99, "taps", 5.0, "Figure 5C: 5 taps (angle), 5D: 8 (position)"),
+    ("7", "weighted_prior", None, "angle_error_deg", 2.8, "Figure 7A: best, at beta = 0.5"),
+    ("7", "weighted_prior", None, "taps", 1.0, "Figure 7C: about 1 tap at its best angle"),
+    ("8", "weighted_posterior", None, "angle_error_deg", 5.0, "Figure 8A: best, at beta = 0.2"),
+)  # fmt: skip
+
+
+def _means(results: xr.Dataset) -> xr.Dataset:
+    return results[["angle_error_deg", "position_error_mm", "taps"]].mean(("run", "decision"))
+
+
+def next_to_paper(results: xr.Dataset) -> pd.DataFrame:
+    """The paper's numbers (`PAPER`) beside palpate's, for the strategies ``results`` holds.
+
+    A row at a threshold reads the mean over runs and decisions at the threshold nearest it; a
+    row for a strategy's best reads the threshold of its smallest mean angle error, and gives
+    the taps there.
+    """
+    means = _means(results)
+    strategies = {str(s) for s in results.strategy.values}
+    rows = []
+    for figure, strategy, threshold, value, paper, where in PAPER:
+        if strategy not in strategies:
+            continue
+        m = means.sel(strategy=strategy)
+        if threshold is None:
+            i = int(np.argmin(m.angle_error_deg.values))
+            at = float(m.threshold[i])
+            palpate = float(m[value].isel(threshold=i))
+        else:
+            at = float(m.threshold.sel(threshold=threshold, method="nearest"))
+            palpate = float(m[value].sel(threshold=at))
+        rows.append({"figure": figure, "strategy": strategy, "threshold": at, "value": value,
+                     "paper": paper, "palpate": palpate, "where": where})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def lost_summary(results: xr.Dataset) -> pd.DataFrame:
+    """Per strategy and threshold: the fraction of decisions lost off the band (``lost``), and
+    the mean errors over all decisions (the paper's) beside those over decisions on the band."""
+    on = ~results.lost.astype(bool)
+    errors = ["angle_error_deg", "position_error_mm"]
+    table = xr.Dataset({"lost": results.lost.astype(float).mean(("run", "decision"))})
+    for name in errors:
+        table[name] = results[name].mean(("run", "decision"))
+        table[f"{name}_on_band"] = results[name].where(on).mean(("run", "decision"))
+    table["taps"] = results.taps.mean(("run", "decision"))
+    return table.to_dataframe().reset_index()

@@ -1,0 +1,79 @@
+"""The calibration of the simulated world: its objective in numbers, and a search on a tiny case."""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from palpate.analysis import calibration
+from palpate.analysis.calibration import ANCHORS, FREE, anchor_table, objective
+
+THRESHOLDS = [0.0, 0.5, 0.9, 0.99]
+
+
+def curves(angle, position, taps, capped=(0, 0, 0, 0), se=0.1):
+    """`measure`-shaped curves with the given means over ``THRESHOLDS`` and one s.e. for all."""
+    mean = {"angle_error_deg": angle, "position_error_mm": position, "taps": taps,
+            "capped": capped, "lost": np.zeros(4)}  # fmt: skip
+    data = {name: (("stat", "threshold"), np.stack([np.asarray(v, float), np.full(4, se)]))
+            for name, v in mean.items()}  # fmt: skip
+    return xr.Dataset(data, coords={"stat": ["mean", "se"], "threshold": THRESHOLDS})
+
+
+def test_the_objective_is_the_squared_log_ratio_to_the_anchors():
+    # the paper's anchors, with taps at 0.99 the geometric mean of 5 and 8 (one reaction time
+    # for both): only the two taps terms remain, each (log(8 / 5) / 2)^2
+    taps = math.sqrt(40.0)
+    at_anchors = curves([43, 20, 10, 5], [7.5, 2, 1, 0.18], [1, 3, 4, taps])
+    assert objective(at_anchors) == pytest.approx(0.5 * math.log(1.6) ** 2, rel=1e-9)
+    # twice the angle error at 0.99: one more term, with the floor of 0.5 deg on both sides
+    worse = curves([43, 20, 10, 10], [7.5, 2, 1, 0.18], [1, 3, 4, taps])
+    assert objective(worse) - objective(at_anchors) == pytest.approx(
+        math.log(10.5 / 5.5) ** 2, rel=1e-9
+    )
+
+
+def test_the_objective_penalises_capped_decisions_and_rising_errors():
+    base = dict(angle=[43, 20, 10, 5], position=[7.5, 2, 1, 0.18], taps=[1, 3, 4, 6])
+    reference = objective(curves(**base))
+    # 15 % capped at beta = 0.9 is 10 points over the 5 % allowed: (10 x 0.10)^2 = 1
+    capped = objective(curves(**base, capped=[0, 0, 0.15, 0.6]))
+    assert capped - reference == pytest.approx(1.0)
+    # angle error rising from 10 to 11 deg between 0.5 and 0.9: 1 deg over a combined s.e. of
+    # 0.1 * sqrt(2), 7.07 s.e., beyond the 2 allowed
+    rising = objective(curves(**dict(base, angle=[43, 10, 11, 5])))
+    flat = objective(curves(**dict(base, angle=[43, 10, 10, 5])))
+    assert rising - flat == pytest.approx((1 / (0.1 * math.sqrt(2)) - 2) ** 2, rel=1e-6)
+
+
+def test_the_unit_cube_maps_onto_the_ranges():
+    low = calibration._from_unit(np.zeros(len(FREE)))
+    high = calibration._from_unit(np.ones(len(FREE)))
+    for f in FREE:
+        assert low[f.name] == pytest.approx(f.low) and high[f.name] == pytest.approx(f.high)
+    mid = calibration._from_unit(np.full(len(FREE), 0.5))
+    pseudo = next(f for f in FREE if f.name == "pseudo_count")
+    assert mid["pseudo_count"] == pytest.approx(math.sqrt(pseudo.low * pseudo.high))  # log scale
+    with pytest.raises(ValueError, match="unknown free parameters"):
+        calibration.world({"gain": 1.0})
+
+
+def test_calibrate_on_a_tiny_case_keeps_the_best_world_and_is_deterministic():
+    tiny = dict(n_design=2, n_polish=2, runs=2, decisions=2, progress=False)
+    found = calibration.calibrate(**tiny)
+    assert len(found.history) >= 4
+    assert found.history.objective.min() == pytest.approx(objective(found.curves))
+    assert set(found.parameters.parameter) == {f.name for f in FREE}
+    for f, value in zip(FREE, found.parameters.calibrated, strict=True):
+        assert f.low * (1 - 1e-9) <= value <= f.high * (1 + 1e-9)
+    assert len(found.anchors) == len(ANCHORS)
+    again = calibration.calibrate(**tiny)  # common random numbers: the same search, exactly
+    assert again.values == found.values
+
+
+def test_anchor_table_reads_each_anchor_at_its_threshold():
+    table = anchor_table(curves([40, 20, 10, 6], [7.5, 2, 1, 0.18], [1, 3, 4, 6]))
+    row = table[(table.threshold == 0.99) & (table.value == "angle_error_deg")].iloc[0]
+    assert row.palpate == 6 and row.ratio == pytest.approx(1.2) and row.within_30pc
+    assert table.within_30pc.all()  # 6 taps are within 30 % of both 5 and 8
