@@ -179,3 +179,5 @@ def test_calibrate_writes_its_table_and_figure(tmp_path, capsys):
     parameters = pd.read_csv(out / "parameters.csv")
     assert {"parameter", "low", "high", "start", "calibrated", "reason"} <= set(parameters)
     assert len(pd.read_csv(out / "history.csv")) >= 2
+    assert main(["calibrate", "--runs", "1", "--out", str(tmp_path / "no")]) == 2
+    assert "runs >= 2" in capsys.readouterr().err and not (tmp_path / "no").exists()

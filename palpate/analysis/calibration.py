@@ -242,6 +242,11 @@ def calibrate(*, n_design: int = 16, n_polish: int = 32, runs: int = 30, decisio
         n_polish: evaluations of Nelder-Mead from the design's best point.
         runs, decisions: the Monte Carlo size of every evaluation (common random numbers).
     """
+    if runs < 2 or decisions < 1 or n_design < 1 or n_polish < 0:
+        raise ValueError(
+            f"calibrate needs runs >= 2 (a standard error), decisions >= 1, n_design >= 1 and "
+            f"n_polish >= 0; got {runs}, {decisions}, {n_design} and {n_polish}"
+        )
     rows = []
     bar = tqdm(total=1 + n_design + n_polish, desc="calibrating", unit="world",
                disable=not progress)  # fmt: skip
