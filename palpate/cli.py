@@ -69,7 +69,6 @@ def _reproduce(args) -> None:
     )
     from palpate.exploration.experiment import check_thresholds
     from palpate.io import datasets
-    from palpate.io.fingertip import FingertipParams, draw_session
     from palpate.models import likelihood_named
 
     # every argument is checked before any work
@@ -84,8 +83,7 @@ def _reproduce(args) -> None:
     test = datasets.default("test")
     simulated = args.environment == "simulated"
     # fresh taps come from the test collection's session: another mounting than training's
-    test_session = draw_session(FingertipParams(), datasets.session_key(0, "test"))
-    environment = (SimulatedEnvironment(session=test_session) if simulated
+    environment = (SimulatedEnvironment(session=datasets.session("test")) if simulated
                    else DatasetEnvironment(test))  # fmt: skip
     params = likelihood.fit(train)
     timings["datasets_and_fit"] = round(time.perf_counter() - start, 1)
@@ -112,8 +110,9 @@ def _reproduce(args) -> None:
 
 
 def _calibrate(args) -> None:
-    from palpate.analysis.calibration import ANCHORS, calibrate, session_ablation
+    from palpate.analysis.calibration import calibrate, session_ablation
     from palpate.analysis.figures import plot_calibration
+    from palpate.analysis.paper import ANCHORS
     from palpate.analysis.report import markdown_table
 
     found = calibrate(n_design=args.design, n_polish=args.polish, runs=args.runs,

@@ -4,12 +4,13 @@ The free parameters are those the paper does not fix: the fingertip's noise, jit
 foam, its session spreads, and the histogram's smoothing. Each has a range that is physically
 plausible for an iCub fingertip on this rig (`FREE`, with the reason for each range). The
 objective compares active perception's mean errors and reaction time with the paper's anchors
-(`ANCHORS`) on a log scale, and penalises decisions capped at ``max_taps`` and errors that rise
-with the threshold. Every evaluation uses the same datasets' seed and the same run keys (common
-random numbers), so the objective is a deterministic function of the parameters and a search
-compares parameters, not noise. The search is designed: a fixed start (`INITIAL`) and a
-scrambled Sobol design over the ranges, then Nelder-Mead from the best of them, all in the unit
-cube of the ranges. It is deterministic: its output is the committed defaults exactly.
+(`palpate.analysis.paper.ANCHORS`) on a log scale, and penalises decisions capped at
+``max_taps`` and errors that rise with the threshold. Every evaluation uses the same datasets'
+seed and the same run keys (common random numbers), so the objective is a deterministic
+function of the parameters and a search compares parameters, not noise. The search is designed:
+a fixed start (`INITIAL`) and a scrambled Sobol design over the ranges, then Nelder-Mead from
+the best of them, all in the unit cube of the ranges. It is deterministic: its output is the
+committed defaults exactly.
 
 The adaptive strategies are never looked at here: Figures 7-9 stay a prediction.
 """
@@ -26,6 +27,7 @@ import xarray as xr
 from scipy import optimize, stats
 from tqdm.auto import tqdm
 
+from palpate.analysis.paper import ANCHORS
 from palpate.exploration import DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
 from palpate.io import datasets
@@ -33,11 +35,9 @@ from palpate.io.fingertip import FingertipParams
 from palpate.models import HistogramLikelihood
 
 __all__ = [
-    "ANCHORS",
     "CALIBRATION_THRESHOLDS",
     "FREE",
     "INITIAL",
-    "Anchor",
     "Calibration",
     "Free",
     "calibrate",
@@ -49,26 +49,6 @@ __all__ = [
 ]
 
 CALIBRATION_THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 0.99)
-
-
-class Anchor(NamedTuple):
-    """A number read off the paper's Figure 5 (active perception, mean over the task)."""
-
-    threshold: float
-    value: str  # a variable of the results
-    paper: float
-    floor: float  # added to both sides of the log ratio, so a zero error is finite
-
-
-ANCHORS = (
-    Anchor(0.0, "angle_error_deg", 43.0, 0.5),
-    Anchor(0.0, "position_error_mm", 7.5, 0.05),
-    Anchor(0.0, "taps", 1.0, 0.0),
-    Anchor(0.99, "angle_error_deg", 5.0, 0.5),
-    Anchor(0.99, "position_error_mm", 0.18, 0.05),
-    Anchor(0.99, "taps", 5.0, 0.0),  # Figure 5C: angle decisions
-    Anchor(0.99, "taps", 8.0, 0.0),  # Figure 5D: position; one reaction time serves both
-)
 
 
 class Free(NamedTuple):
@@ -149,9 +129,8 @@ def defaults() -> dict:
 def world(values: dict, seed: int = 0):
     """The simulated world at ``values`` (free parameters; those of the fingertip and the
     histogram shape it, the others at their defaults): ``(likelihood, params, environment)``,
-    the histogram fitted
-    on a train session and the environment built from a test session, as `palpate reproduce`
-    builds them."""
+    the histogram fitted on a train session and the environment built from a test session, as
+    `palpate reproduce` builds them."""
     groups = _split(values)
     fingertip = FingertipParams()._replace(**groups["fingertip"])
     likelihood = HistogramLikelihood(**groups["histogram"])

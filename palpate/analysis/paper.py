@@ -3,25 +3,44 @@ band."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pandas as pd
 import xarray as xr
 
-__all__ = ["PAPER", "lost_summary", "next_to_paper"]
+__all__ = ["ANCHORS", "PAPER", "Anchor", "lost_summary", "next_to_paper"]
+
+
+class Anchor(NamedTuple):
+    """A number read off the paper's Figure 5 (active perception, mean over the task)."""
+
+    threshold: float
+    value: str  # a variable of the results
+    paper: float
+    floor: float  # added to both sides of a log ratio, so a zero error is finite
+    where: str
+
+
+ANCHORS = (
+    Anchor(0.0, "angle_error_deg", 43.0, 0.5, "Figure 5A, beta ~ 0"),
+    Anchor(0.0, "position_error_mm", 7.5, 0.05, "Figure 5B, beta ~ 0"),
+    Anchor(0.0, "taps", 1.0, 0.0, "Figure 5C-D, beta ~ 0"),
+    Anchor(0.99, "angle_error_deg", 5.0, 0.5, "Figure 5A, beta = 0.99"),
+    Anchor(0.99, "position_error_mm", 0.18, 0.05, "Figure 5B, beta = 0.99"),
+    # one reaction time per decision serves both of the paper's
+    Anchor(0.99, "taps", 5.0, 0.0, "Figure 5C, beta = 0.99: angle decisions"),
+    Anchor(0.99, "taps", 8.0, 0.0, "Figure 5D, beta = 0.99: position decisions"),
+)
 
 # (figure, strategy, threshold or None for the best, quantity, the paper's value, where it says so)
 PAPER = (
-    ("5", "active", 0.0, "angle_error_deg", 43.0, "Figure 5A, beta ~ 0"),
-    ("5", "active", 0.0, "position_error_mm", 7.5, "Figure 5B, beta ~ 0"),
-    ("5", "active", 0.0, "taps", 1.0, "Figure 5C-D, beta ~ 0"),
+    *(("5", "active", a.threshold, a.value, a.paper, a.where) for a in ANCHORS),
     ("5", "active", 0.5, "angle_error_deg", np.nan, "Figure 5A: between, gradual and smooth"),
-    ("5", "active", 0.99, "angle_error_deg", 5.0, "Figure 5A, beta = 0.99"),
-    ("5", "active", 0.99, "position_error_mm", 0.18, "Figure 5B, beta = 0.99"),
-    ("5", "active", 0.99, "taps", 5.0, "Figure 5C: 5 taps (angle), 5D: 8 (position)"),
     ("7", "weighted_prior", None, "angle_error_deg", 2.8, "Figure 7A: best, at beta = 0.5"),
     ("7", "weighted_prior", None, "taps", 1.0, "Figure 7C: about 1 tap at its best angle"),
     ("8", "weighted_posterior", None, "angle_error_deg", 5.0, "Figure 8A: best, at beta = 0.2"),
-)  # fmt: skip
+)
 
 
 def _means(results: xr.Dataset) -> xr.Dataset:

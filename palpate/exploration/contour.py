@@ -73,8 +73,8 @@ START_SPREAD_MM = 5.280948117528585
 def start_position(key, contour, spread_mm: float = START_SPREAD_MM):
     """A random start: a uniform point of the edge, then a uniform offset within ``spread_mm``
     of it along the normal. The paper says only that the start is random; the default is fitted
-    with the simulated world (`palpate.analysis.calibration`): nearly the whole band, so some
-    runs start where the taxels barely reach the edge (4.5 mm is its central half)."""
+    with the simulated world (`palpate.analysis.calibration`), a little wider than the central
+    half of the band (4.5 mm), so some runs start where the taxels barely reach the edge."""
     k_where, k_depth = jax.random.split(key)
     edge = jnp.stack(contour.boundary(jax.random.uniform(k_where)))
     normal = contour.edge_pose(edge[0], edge[1]).angle_deg

@@ -17,7 +17,7 @@ import xarray as xr
 
 from palpate.exploration.objects import Circle
 from palpate.io.collection import collection_dataset, collection_plan
-from palpate.io.fingertip import FingertipParams, draw_session, simulate_taps
+from palpate.io.fingertip import FingertipParams, FingertipSession, draw_session, simulate_taps
 from palpate.models.classes import ClassSpace
 from palpate.models.data import DatasetError, kind_of, validate
 
@@ -28,7 +28,7 @@ __all__ = [
     "describe",
     "load",
     "save",
-    "session_key",
+    "session",
     "simulate",
     "validate",
 ]
@@ -69,10 +69,11 @@ def _split_key(seed: int, split: str):
     return jax.random.fold_in(jax.random.PRNGKey(seed), SPLITS.index(split))
 
 
-def session_key(seed: int, split: str):
-    """The PRNG key of the simulated session that collected ``split``: each split is a session
-    of its own, as the paper's two collections were."""
-    return jax.random.fold_in(_split_key(seed, split), 1)
+def session(split: str, seed: int = 0,
+            params: FingertipParams = FingertipParams()) -> FingertipSession:  # fmt: skip
+    """The simulated session that collected ``split``: each split is a session of its own, as
+    the paper's two collections were."""
+    return draw_session(params, jax.random.fold_in(_split_key(seed, split), 1))
 
 
 def simulate(
@@ -84,26 +85,27 @@ def simulate(
     stimulus: Circle = Circle(),
 ) -> xr.Dataset:
     """Collect a dataset on the simulated rig: the procedure of `collect` (the same plan, the
-    same dataset), in one session of its own (`session_key`) and one batch.
+    same dataset), in one session of its own (`session`) and one batch.
 
     The rig believes the object lies at ``stimulus``; it lies where the session placed it, so
     the recorded displacements are off by the placement along each radius, as on a real rig.
     """
-    session = draw_session(params, session_key(seed, split))
+    collected_in = session(split, seed, params)
     targets = collection_plan(stimulus, classes)
-    dx, dy = (float(v) for v in session.placement_mm)
+    dx, dy = (float(v) for v in collected_in.placement_mm)
     placed = stimulus._replace(centre_x_mm=stimulus.centre_x_mm + dx,
                                centre_y_mm=stimulus.centre_y_mm + dy)  # fmt: skip
     xy = targets.reshape(-1, 2).astype(np.float32)
     poses = jax.vmap(placed.edge_pose)(xy[:, 0], xy[:, 1])
     grid = targets.shape[:2]
     taps = simulate_taps(params, _split_key(seed, split), poses.angle_deg.reshape(grid),
-                         poses.offset_mm.reshape(grid), session)  # fmt: skip
+                         poses.offset_mm.reshape(grid), collected_in)  # fmt: skip
     attrs = {"split": split, "seed": seed, "stimulus": repr(stimulus),
              "platform": "simulated rig (palpate.io.datasets.simulate)",
-             "sensor": repr(params), "session_rest_counts": np.asarray(session.rest_counts),
-             "session_taxel_gain": np.asarray(session.taxel_gain),
-             "session_placement_mm": np.asarray(session.placement_mm)}  # fmt: skip
+             "sensor": repr(params),
+             "session_rest_counts": np.asarray(collected_in.rest_counts),
+             "session_taxel_gain": np.asarray(collected_in.taxel_gain),
+             "session_placement_mm": np.asarray(collected_in.placement_mm)}  # fmt: skip
     return collection_dataset(np.asarray(taps), targets, classes, sample_rate_hz=params.rate_hz,
                               attrs=attrs)  # fmt: skip
 
