@@ -77,6 +77,7 @@ def _reproduce(args) -> None:
     strategies = [strategy_named(name, args.forward, args.confidence) for name in names]
     compared = [likelihood_named(name) for name in dict.fromkeys(args.compare_likelihoods)]
     thresholds = check_thresholds(args.thresholds)
+    bayes = _bayes_runs(args)
     out = Path(args.out)
     timings, start = {}, time.perf_counter()
     train = datasets.default("train")
@@ -104,7 +105,8 @@ def _reproduce(args) -> None:
         write_comparison(table, out)
         timings["likelihoods"] = round(time.perf_counter() - start - sum(timings.values()), 1)
     index = write_report(results, out, contour=contour, likelihoods=table, timings=timings,
-                         command="palpate " + " ".join(sys.argv[1:]))  # fmt: skip
+                         command="palpate " + " ".join(sys.argv[1:]),
+                         progress=not args.quiet, **bayes)  # fmt: skip
     _print_summary(results)
     print(f"wrote {index} and results.nc ({time.perf_counter() - start:.0f} s)")
 
@@ -172,8 +174,24 @@ def _report(args) -> None:
     table = path.with_name("likelihoods.csv")
     likelihoods = pd.read_csv(table, index_col=0) if table.exists() else None
     index = write_report(results, args.out, contour=contour, likelihoods=likelihoods,
-                         command="palpate " + " ".join(sys.argv[1:]))  # fmt: skip
+                         command="palpate " + " ".join(sys.argv[1:]),
+                         **_bayes_runs(args))  # fmt: skip
     print(f"wrote {index}")
+
+
+def _bayes_argument(parser) -> None:
+    parser.add_argument("--bayes-runs", type=int, metavar="N",
+                        help="runs the Bayesian comparison reads (default: the report's, 100; "
+                        "0: none)")  # fmt: skip
+
+
+def _bayes_runs(args) -> dict:
+    """``--bayes-runs`` as `write_report`'s keyword, if given; refused below 0."""
+    if args.bayes_runs is None:
+        return {}
+    if args.bayes_runs < 0:
+        raise ValueError(f"--bayes-runs must be >= 0, got {args.bayes_runs}")
+    return {"bayes_runs": args.bayes_runs}
 
 
 def _fitted(name: str, params_path: str | None):
@@ -380,6 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--out", default="reports/latest", help="report directory")
     reproduce.add_argument("--seed", type=int, default=0, help="seed of the runs (0)")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bars")
+    _bayes_argument(reproduce)
     reproduce.set_defaults(run=_reproduce)
 
     calibrate = commands.add_parser(
@@ -398,6 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     report = commands.add_parser("report", help="rebuild a report from saved results")
     report.add_argument("results", help="a results.nc written by palpate reproduce")
     report.add_argument("--out", required=True, help="report directory")
+    _bayes_argument(report)
     report.set_defaults(run=_report)
 
     live = commands.add_parser(

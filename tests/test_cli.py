@@ -78,10 +78,11 @@ def test_reproduce_writes_the_whole_report(default_pair, tmp_path, capsys):
     index = out / "index.md"
     links = linked_files(index)
     for figure in ("fig5_errors.png", "fig6_paths.png", "fig7_weighted_prior.png",
-                   "fig8_weighted_posterior.png", "fig9_adaptation.png", "forest.png"):  # fmt: skip
+                   "fig8_weighted_posterior.png", "fig9_adaptation.png", "ppc.png"):  # fmt: skip
         assert figure in links and (out / figure).read_bytes()[:4] == b"\x89PNG"
-    tables = ["table1", "table2", "table3", "table4", "omnibus", "likelihoods", "taps_to_reach",
-              "bayes_angle_error_deg", "games_howell_position_error_mm"]  # fmt: skip
+    tables = ["table1", "table2", "table3", "table4", "paired_angle_error_deg", "blocked_anova",
+              "likelihoods", "taps_to_reach", "loo_position_error_mm",
+              "bayes_angle_error_deg"]  # fmt: skip
     for table in tables:
         assert f"{table}.csv" in links and (out / f"{table}.md").stat().st_size > 0
     for link in links:
@@ -89,6 +90,8 @@ def test_reproduce_writes_the_whole_report(default_pair, tmp_path, capsys):
     text = index.read_text()
     assert "Table 2: one-way ANOVA, active vs weighted_prior" in text
     assert "Table 4: one-way ANOVA, weighted_prior vs weighted_posterior" in text
+    assert "21 per strategy" not in text and "3 runs at each of 3 thresholds pooled" in text
+    assert (results.run_key.dims, results.run_key.shape) == (("run", "key_word"), (3, 2))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["configuration"]["runs"] == 3 and manifest["seeds"]["experiment"] == 0
     assert {"experiment", "likelihoods", "report"} <= set(manifest["timings_s"])
@@ -96,10 +99,13 @@ def test_reproduce_writes_the_whole_report(default_pair, tmp_path, capsys):
     assert list(pd.read_csv(out / "likelihoods.csv").likelihood) == ["histogram", "gaussian-full"]
     assert "angle_error_deg" in capsys.readouterr().out
 
-    # palpate report rebuilds it from the saved results, likelihood table included
+    # palpate report rebuilds it from the saved results, likelihood table included (here
+    # without the Bayesian comparison, which the first report tested)
     again = tmp_path / "again"
-    assert main(["report", str(out / "results.nc"), "--out", str(again)]) == 0
-    assert linked_files(again / "index.md") == links
+    assert main(["report", str(out / "results.nc"), "--out", str(again),
+                 "--bayes-runs", "0"]) == 0  # fmt: skip
+    bayesian = {link for link in links if link.startswith(("loo_", "bayes_", "ppc"))}
+    assert linked_files(again / "index.md") == sorted(set(links) - bayesian)
     rebuilt, original = (pd.read_csv(d / "table2.csv") for d in (again, out))
     pd.testing.assert_frame_equal(rebuilt, original)
 
@@ -133,6 +139,8 @@ def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert "thresholds must be" in capsys.readouterr().err
     assert main(["reproduce", "--strategies", "active,greedy", "--quiet", "--runs", "1"]) == 2
     assert "unknown strategy 'greedy'" in capsys.readouterr().err
+    assert main(["reproduce", "--bayes-runs", "-1", "--quiet", "--runs", "1"]) == 2
+    assert "--bayes-runs must be >= 0" in capsys.readouterr().err
 
 
 def test_live_simulate_then_replay(default_pair, tmp_path, capsys):

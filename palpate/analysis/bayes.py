@@ -1,21 +1,37 @@
-"""Bayesian comparison of strategies: a numpyro model of errors by group, NUTS, ArviZ.
+"""Bayesian comparison of strategies: run-mean errors paired by run, with a component for runs
+that lose the contour; NUTS, ArviZ, posterior predictive checks and LOO.
 
-Errors are non-negative, right-skewed and often exactly 0 (a decision in the right class), so
-the model is a hurdle log-normal: in group ``g`` an observation is non-zero with probability
-``pi_g`` and then log-normal(``mu_g``, ``sigma_g``), all three per group (the groups' spreads
-differ). A group's mean error is ``pi_g exp(mu_g + sigma_g^2 / 2)``; the comparison is about
-differences of these means. Log-normal rather than gamma: run-mean errors spread
-multiplicatively over orders of magnitude between thresholds, which a log scale fits.
+The data are `palpate.analysis.statistics.run_means`, ``y[threshold, run, strategy]``. Every
+threshold has parameters of its own (one program fits them all, independently):
 
-Priors are weakly informative on the data's own scale: ``pi ~ Beta(1, 1)``,
-``mu ~ Normal(m, 2 s)``, ``sigma ~ HalfNormal(2 s)``, with ``m``, ``s`` the mean and standard
-deviation of the log of the non-zero values.
+- a run effect ``u[t, r] ~ Normal(0, tau_t)`` on the log of the error, shared by the strategies
+  on that run (the runs are paired: the same start and the same noise key);
+- a run is lost with probability ``lost[t, s]``: its mean error is then anywhere between 0 and
+  the largest there can be (``Uniform(0, high)``; 180 deg, 17 mm);
+- otherwise it is 0 with probability ``zero[t, s]`` (every decision right), or Gamma with mean
+  ``exp(log_mean[t, s] + u[t, r])`` and shape ``concentration[t, s]``.
+
+A strategy's mean error at a threshold, over runs, is
+``(1 - lost) (1 - zero) exp(log_mean + tau^2 / 2) + lost high / 2``; the comparison is about the
+differences of these means.
+
+Priors, in the data's units and fixed before seeing them: ``log_mean ~ Normal(log typical, 2)``
+(`TYPICAL`: 10 deg, 1 mm; within a factor e^4 either way), ``concentration ~ Gamma(2, 0.5)``,
+``zero ~ Beta(1, 1)``, ``lost ~ Beta(1, 4)`` (a fifth of runs lost a priori, any fraction
+possible) and ``tau ~ HalfNormal(1)`` (a run's factor on its errors, mostly within e^2).
+
+`CANDIDATES` are this model and two that each drop one part: the lost component (a model of the
+bulk alone) and the run effect (unpaired). `compare_strategies` fits them all, compares them by
+LOO, leaving out one run at a time (its strategies together, the run effect integrated out by
+adaptive Gauss-Hermite quadrature), and reads the differences off the one LOO prefers, where
+its posterior predictive checks pass.
 """
 
 from __future__ import annotations
 
 import itertools
 import warnings
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -25,14 +41,53 @@ import numpyro
 import numpyro.distributions as dist
 import pandas as pd
 import xarray as xr
-from numpyro.infer import MCMC, NUTS
+from numpyro.distributions import constraints
+from numpyro.infer import MCMC, NUTS, Predictive
 
-from palpate.analysis.statistics import group_values, observations
+from palpate.analysis.statistics import run_means
+from palpate.models.classes import ClassSpace
 
-__all__ = ["ROPES", "Comparison", "compare_groups", "error_model", "import_arviz"]
+__all__ = [
+    "CANDIDATES",
+    "PPC_LEVEL",
+    "ROPES",
+    "TYPICAL",
+    "Candidate",
+    "Comparison",
+    "MODEL",
+    "ErrorDistribution",
+    "compare_strategies",
+    "error_model",
+    "fit",
+    "highest_errors",
+    "import_arviz",
+    "posterior_predictive_check",
+    "run_log_likelihood",
+]
 
 ROPES = {"angle_error_deg": 0.5, "position_error_mm": 0.1}
-"""Default regions of practical equivalence (half-widths): a tenth of a class, 5 deg and 1 mm."""
+"""Regions of practical equivalence (half-widths): a tenth of a class, 5 deg and 1 mm."""
+TYPICAL = {"angle_error_deg": 10.0, "position_error_mm": 1.0}
+"""Where the priors of mean errors centre: two angle classes, one position class."""
+PPC_LEVEL = 0.99
+"""A posterior predictive check passes when the observed statistic lies within this central
+fraction of its replicates (two statistics for each strategy and threshold)."""
+TAIL_QUANTILE = 0.9  # the tail statistic of the checks: this quantile of run means
+
+
+class Candidate(NamedTuple):
+    """A model of `error_model`'s family: with a run effect (``paired``) and a lost component."""
+
+    paired: bool
+    lost: bool
+
+
+MODEL = Candidate(paired=True, lost=True)
+CANDIDATES = {
+    "paired, lost": MODEL,
+    "paired, no lost component": Candidate(True, False),
+    "unpaired, lost": Candidate(False, True),
+}
 
 
 def import_arviz():
@@ -44,92 +99,308 @@ def import_arviz():
     return arviz
 
 
-def error_model(group, y, n_groups: int, log_centre: float, log_scale: float):
-    """The hurdle log-normal model of non-negative errors ``y`` ``[n]`` in groups ``group``
-    ``[n]`` (integers below ``n_groups``)."""
-    with numpyro.plate("groups", n_groups):
-        pi = numpyro.sample("pi", dist.Beta(1.0, 1.0))
-        mu = numpyro.sample("mu", dist.Normal(log_centre, 2.0 * log_scale))
-        sigma = numpyro.sample("sigma", dist.HalfNormal(2.0 * log_scale))
-    numpyro.deterministic("mean", pi * jnp.exp(mu + sigma**2 / 2))
-    positive = y > 0
-    with numpyro.plate("data", y.shape[0]):
-        numpyro.sample("nonzero", dist.Bernoulli(pi[group]), obs=positive.astype(jnp.float32))
-        with numpyro.handlers.mask(mask=positive):
-            numpyro.sample("y", dist.LogNormal(mu[group], sigma[group]),
-                           obs=jnp.where(positive, y, 1.0))  # fmt: skip
+def highest_errors(classes: ClassSpace = ClassSpace()) -> dict:
+    """The largest error each value can take: half the circle, the band less one class."""
+    return {"angle_error_deg": 180.0,
+            "position_error_mm": (classes.n_positions - 1) * classes.position_step_mm}  # fmt: skip
+
+
+class ErrorDistribution(dist.Distribution):
+    """A run's mean error: lost (Uniform(0, ``high``)) with probability ``lost``, else 0 with
+    probability ``zero`` or Gamma(``concentration``, ``rate``)."""
+
+    arg_constraints = {"zero": constraints.unit_interval, "lost": constraints.unit_interval,
+                       "concentration": constraints.positive, "rate": constraints.positive,
+                       "high": constraints.positive}  # fmt: skip
+    support = constraints.nonnegative
+
+    def __init__(self, zero, lost, concentration, rate, high, *, validate_args=None):
+        # kept unbroadcast: the per-strategy terms are computed once, not once a run
+        self.zero, self.lost, self.concentration, self.rate, self.high = (
+            jnp.asarray(x, jnp.result_type(float)) for x in (zero, lost, concentration, rate, high)
+        )
+        shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in
+                                       (zero, lost, concentration, rate, high)))  # fmt: skip
+        super().__init__(shape, validate_args=validate_args)
+
+    def sample(self, key, sample_shape=()):
+        k_gamma, k_uniform, k_which = jax.random.split(key, 3)
+        shape = sample_shape + self.batch_shape
+        gamma = jax.random.gamma(k_gamma, self.concentration, shape) / self.rate
+        uniform = jax.random.uniform(k_uniform, shape) * self.high
+        u = jax.random.uniform(k_which, shape)
+        kept = jnp.where(u < self.zero * (1 - self.lost), 0.0, gamma)
+        return jnp.where(u >= 1 - self.lost, uniform, kept)
+
+    def log_prob(self, value):
+        positive = value > 0
+        y = jnp.where(positive, value, 1.0)
+        k, rate = self.concentration, self.rate
+        gamma = k * jnp.log(rate) - jax.scipy.special.gammaln(k) + (k - 1) * jnp.log(y) - rate * y
+        log_kept = jnp.log1p(-self.lost)
+        found = log_kept + jnp.log1p(-self.zero) + gamma
+        lost = jnp.where(y <= self.high, jnp.log(self.lost) - jnp.log(self.high), -jnp.inf)
+        return jnp.where(positive, jnp.logaddexp(found, lost), log_kept + jnp.log(self.zero))
+
+    @property
+    def mean(self):
+        return ((1 - self.lost) * (1 - self.zero) * self.concentration / self.rate
+                + self.lost * self.high / 2)  # fmt: skip
+
+
+def _observation(params, high, u, candidate: Candidate) -> ErrorDistribution:
+    """The distribution of ``y[t, r, s]`` given the parameters and run effects ``u[t, r, 1]``."""
+    mean = jnp.exp(params["log_mean"] + u)
+    lost = params["lost"] if candidate.lost else jnp.zeros_like(params["zero"])
+    return ErrorDistribution(params["zero"], lost, params["concentration"],
+                             params["concentration"] / mean, high)  # fmt: skip
+
+
+def error_model(y=None, *, shape, high: float, typical: float, candidate: Candidate = MODEL):
+    """Run-mean errors ``y`` ``[threshold, run, strategy]`` (None: predict them at ``shape``),
+    the largest possible error ``high`` and the priors' ``typical`` error, in the data's units."""
+    n_thresholds, n_runs, n_strategies = shape
+    thresholds = numpyro.plate("threshold", n_thresholds, dim=-3)
+    runs = numpyro.plate("run", n_runs, dim=-2)
+    strategies = numpyro.plate("strategy", n_strategies, dim=-1)
+    with thresholds, strategies:
+        params = {
+            "log_mean": numpyro.sample("log_mean", dist.Normal(jnp.log(typical), 2.0)),
+            "concentration": numpyro.sample("concentration", dist.Gamma(2.0, 0.5)),
+            "zero": numpyro.sample("zero", dist.Beta(1.0, 1.0)),
+        }
+        if candidate.lost:
+            params["lost"] = numpyro.sample("lost", dist.Beta(1.0, 4.0))
+    tau, u = 0.0, 0.0
+    if candidate.paired:
+        with thresholds:
+            tau = params["tau"] = numpyro.sample("tau", dist.HalfNormal(1.0))
+            with runs:
+                u = tau * numpyro.sample("z", dist.Normal(0.0, 1.0))
+    lost = params.get("lost", 0.0)
+    found = (1 - lost) * (1 - params["zero"]) * jnp.exp(params["log_mean"] + tau**2 / 2)
+    numpyro.deterministic("mean", (found + lost * high / 2)[:, 0, :])
+    with thresholds, runs, strategies:
+        numpyro.sample("y", _observation(params, high, u, candidate), obs=y)
+
+
+def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=None,
+        num_warmup: int = 500, num_samples: int = 500, num_chains: int = 2,
+        progress: bool = False, coords=None):  # fmt: skip
+    """NUTS on `error_model` for ``y`` ``[threshold, run, strategy]``: an ArviZ InferenceData
+    with the posterior, the observed data, the divergences and, per run, the log-likelihood
+    (`run_log_likelihood`) that LOO leaves out."""
+    y = np.asarray(y, np.float32)
+    if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
+        raise ValueError(f"y must be [threshold, run, strategy] within [0, {high}]")
+    key = jax.random.PRNGKey(0) if key is None else key
+    model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
+    mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=num_warmup,
+                num_samples=num_samples, num_chains=num_chains, chain_method="vectorized",
+                progress_bar=progress)  # fmt: skip
+    mcmc.run(key, jnp.asarray(y), extra_fields=("diverging",))
+    samples = jax.tree.map(np.asarray, mcmc.get_samples(group_by_chain=True))
+    flat = {k: v.reshape(-1, *v.shape[2:]) for k, v in samples.items()}
+    loglik = run_log_likelihood(flat, y, high, candidate).reshape(num_chains, num_samples,
+                                                                  *y.shape[:2])  # fmt: skip
+    dims = {"tau": ["threshold"], "z": ["threshold", "run"], "y": ["threshold", "run", "strategy"]}
+    posterior = {k: v.reshape(num_chains, num_samples, *_site_shape(k, y.shape, squeeze=True))
+                 for k, v in samples.items()}  # fmt: skip
+    diverging = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["diverging"])
+    az = import_arviz()
+    idata = az.from_dict(
+        posterior=posterior,
+        sample_stats={"diverging": diverging},
+        log_likelihood={"y": loglik},
+        observed_data={"y": y},
+        coords=coords or {},
+        dims=dims | {k: ["threshold", "strategy"] for k in posterior if k not in dims},
+    )  # fmt: skip
+    idata.attrs["candidate"] = repr(candidate)
+    return idata
+
+
+def _site_shape(name: str, shape, squeeze: bool = False) -> tuple:
+    """A sample site's shape under `error_model`'s plates for data of ``shape`` (``squeeze``:
+    without the plates' singleton dims)."""
+    t, r, s = shape
+    if name == "tau":
+        return (t,) if squeeze else (t, 1, 1)
+    if name == "z":
+        return (t, r) if squeeze else (t, r, 1)
+    return (t, s) if squeeze or name == "mean" else (t, 1, s)
+
+
+def _draws(idata, shape, draws: int | None = None) -> dict:
+    """The posterior's sample sites as ``{name: [draw, *site shape]}`` (``draws`` of them,
+    evenly spaced, or all)."""
+    posterior = idata.posterior
+    n = posterior.sizes["chain"] * posterior.sizes["draw"]
+    pick = np.arange(n) if draws is None else np.linspace(0, n - 1, draws).astype(int)
+    return {name: jnp.asarray(posterior[name].values.reshape(n, -1)[pick]
+                              .reshape(len(pick), *_site_shape(name, shape)))
+            for name in posterior.data_vars if name != "mean"}  # fmt: skip
+
+
+def run_log_likelihood(samples: dict, y, high: float, candidate: Candidate,
+                       n_nodes: int = 20) -> np.ndarray:  # fmt: skip
+    """The log-likelihood of each run's strategies together, ``[draw, threshold, run]``, the
+    run effect integrated out where there is one; ``samples`` ``{site: [draw, *site shape]}``.
+
+    The integral over ``z[t, r]`` (the standardised run effect) is adaptive Gauss-Hermite: its
+    ``n_nodes`` are centred and scaled at the mean and s.d. of ``z``'s posterior draws, where
+    the integrand is, so few nodes are exact to many digits.
+    """
+    y = jnp.asarray(y, jnp.float32)
+    draws = {k: jnp.asarray(v) for k, v in samples.items() if k != "mean"}
+    if not candidate.paired:
+
+        def unpaired(params):
+            return _observation(params, high, 0.0, candidate).log_prob(y).sum(-1)
+
+        return np.asarray(jax.lax.map(unpaired, draws, batch_size=16))
+    x, w = np.polynomial.hermite_e.hermegauss(n_nodes)  # weight exp(-x^2 / 2)
+    x = x[:, None, None, None]
+    centre = jnp.mean(draws["z"], 0)  # [t, r, 1]
+    scale = jnp.maximum(jnp.std(draws["z"], 0), 1e-3)
+    z = centre + scale * x  # [node, t, r, 1]
+    # int f(z) N(z) dz ~ sum_k w_k / sqrt(2 pi) f(z_k) scale N(z_k) / N(x_k)
+    log_w = np.log(w / np.sqrt(2 * np.pi))[:, None, None, None] + (x**2 - z**2) / 2 + jnp.log(scale)
+
+    def paired(params):
+        log_p = _observation(params, high, params["tau"] * z, candidate).log_prob(y).sum(-1)
+        return jax.nn.logsumexp(log_w[..., 0] + log_p, axis=0)
+
+    return np.asarray(jax.lax.map(paired, draws, batch_size=16))
+
+
+def posterior_predictive_check(idata, candidate: Candidate, high: float, typical: float, *,
+                               draws: int = 200, key=None) -> pd.DataFrame:  # fmt: skip
+    """Replicate the runs from ``draws`` posterior draws and set the observed mean and tail
+    (the `TAIL_QUANTILE` of run means) of each strategy and threshold among the replicates'.
+
+    Returns:
+        a row per threshold and strategy: the observed ``mean`` and ``tail``, the replicates'
+        central `PPC_LEVEL` intervals of each, their posterior predictive p-values
+        ``p_mean`` and ``p_tail`` (the fraction of replicates at least as large, ties halved)
+        and ``passes``: both within the interval.
+    """
+    observed = idata.observed_data["y"]
+    y = observed.values
+    model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
+    key = jax.random.PRNGKey(1) if key is None else key
+    replicated = np.asarray(Predictive(model, _draws(idata, y.shape, draws))(key)["y"])
+    statistics = {"mean": lambda a: a.mean(-2),
+                  "tail": lambda a: np.quantile(a, TAIL_QUANTILE, axis=-2)}  # fmt: skip
+    low, high_q = (1 - PPC_LEVEL) / 2, (1 + PPC_LEVEL) / 2
+    columns = {}
+    for name, statistic in statistics.items():
+        seen, rep = statistic(y), statistic(replicated)  # [threshold, strategy], [draw, ...]
+        columns[name] = seen
+        columns[f"{name}_low"], columns[f"{name}_high"] = np.quantile(rep, [low, high_q], axis=0)
+        columns[f"p_{name}"] = (rep > seen).mean(0) + 0.5 * (rep == seen).mean(0)
+    index = pd.MultiIndex.from_product([observed.threshold.values, observed.strategy.values],
+                                       names=["threshold", "strategy"])  # fmt: skip
+    table = pd.DataFrame({k: v.ravel() for k, v in columns.items()}, index=index)
+    table["passes"] = ((table.p_mean >= low) & (table.p_mean <= high_q)
+                       & (table.p_tail >= low) & (table.p_tail <= high_q))  # fmt: skip
+    return table
 
 
 class Comparison(NamedTuple):
-    """A Bayesian comparison of groups.
+    """A Bayesian comparison of strategies, threshold by threshold.
 
     Attributes:
-        idata: ArviZ InferenceData; its posterior holds ``pi``, ``mu``, ``sigma``, ``mean`` (dim
-            ``group``) and ``difference`` (dim ``pair``: the second group's mean minus the
-            first's).
-        differences: one row per pair: posterior mean, 94 % HDI, the ROPE half-width,
-            ``p_rope`` (the posterior mass inside it) and ``p_better`` (that the first group's
-            mean error is smaller than the second's).
-        diagnostics: r_hat and effective sample sizes of every parameter.
-        converged: every r_hat below 1.01 and every bulk and tail ESS at least 400.
+        chosen: the candidate LOO prefers, whose posterior the differences read.
+        loo: ``az.compare`` of the candidates (leave one run out).
+        fits: each candidate's InferenceData (posterior ``mean`` ``[threshold, strategy]``).
+        ppc: the chosen model's `posterior_predictive_check`.
+        diagnostics: r_hat and bulk and tail ESS of the chosen model's means.
+        differences: a row per pair and threshold: the posterior mean of ``difference`` (``a``
+            minus ``b``), its HDI, the ROPE half-width, ``p_rope`` (the mass inside it),
+            ``p_lower`` (that ``a``'s mean error is the smaller), ``ppc_passes`` and
+            ``converged`` (both strategies' checks there: r_hat < 1.01, bulk and tail ESS
+            >= 400) and ``verdict``: "a lower" / "b lower" (the HDI outside the ROPE),
+            "equivalent" (inside it), "undecided", or "no verdict: ..." where a check fails.
     """
 
-    idata: object
-    differences: pd.DataFrame
+    chosen: str
+    loo: pd.DataFrame
+    fits: dict
+    ppc: pd.DataFrame
     diagnostics: pd.DataFrame
-    converged: bool
+    differences: pd.DataFrame
 
 
-def compare_groups(data, value: str, group: str = "strategy", *, key=None, rope=None,
-                   num_warmup: int = 500, num_samples: int = 1000, num_chains: int = 2,
-                   hdi_prob: float = 0.94, progress: bool = False) -> Comparison:  # fmt: skip
-    """Fit `error_model` to ``value`` by ``group`` with NUTS and compare every pair of groups.
+def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=None, rope=None,
+                       candidates=CANDIDATES, hdi_prob: float = 0.94, classes=ClassSpace(),
+                       progress: bool = False, **mcmc) -> Comparison:  # fmt: skip
+    """Fit every candidate to the run means of ``value`` (paired by run), choose by LOO, check
+    the choice against the data, and compare every pair of strategies at every threshold.
 
     Args:
-        data: a tidy DataFrame or results Dataset (see `palpate.analysis.statistics`).
-        key: PRNG key (default ``PRNGKey(0)``).
-        rope: ROPE half-width in the value's unit (default: `ROPES`, required for other values).
-
-    Returns:
-        a `Comparison`. Check ``converged``: the report says so when it is false.
+        key: PRNG key (default ``PRNGKey(0)``); every candidate's fit uses it.
+        rope: the ROPE half-width (default `ROPES`).
+        mcmc: `fit`'s sampler settings (``num_warmup``, ``num_samples``, ``num_chains``).
     """
-    frame = observations(data, value, group)
-    if (frame[value] < 0).any():
-        raise ValueError(f"{value} must be non-negative for the error model")
     rope = ROPES.get(value) if rope is None else rope
-    if rope is None:
-        raise ValueError(f"no default ROPE for {value!r}; pass rope=")
-    samples = group_values(frame, value, group)
-    names = list(samples)
-    index = np.concatenate([np.full(len(v), i) for i, v in enumerate(samples.values())])
-    y = np.concatenate(list(samples.values()))
-    logs = np.log(y[y > 0])
-    centre = float(logs.mean()) if logs.size else 0.0
-    scale = float(logs.std()) if logs.size > 1 and logs.std() > 0 else 1.0
-    mcmc = MCMC(NUTS(error_model), num_warmup=num_warmup, num_samples=num_samples,
-                num_chains=num_chains, chain_method="sequential",
-                progress_bar=progress)  # fmt: skip
-    mcmc.run(jax.random.PRNGKey(0) if key is None else key, jnp.asarray(index),
-             jnp.asarray(y, jnp.float32), len(names), centre, scale)  # fmt: skip
+    if rope is None or value not in TYPICAL:
+        raise ValueError(f"no prior scale or ROPE for {value!r}; known: {sorted(TYPICAL)}")
+    means = run_means(results, value, strategies).transpose("threshold", "run", "strategy")
+    names = [str(s) for s in means.strategy.values]
+    if len(names) < 2:
+        raise ValueError("a comparison needs at least two strategies")
+    coords = {"threshold": means.threshold.values, "strategy": names,
+              "run": np.arange(means.sizes["run"])}  # fmt: skip
+    high, typical = highest_errors(classes)[value], TYPICAL[value]
+    key = jax.random.PRNGKey(0) if key is None else key
+    fits = {name: fit(means.values, high, typical, c, key=key, progress=progress,
+                      coords=coords, **mcmc) for name, c in candidates.items()}  # fmt: skip
     az = import_arviz()
-    idata = az.from_numpyro(mcmc, coords={"group": names},
-                            dims={"pi": ["group"], "mu": ["group"], "sigma": ["group"],
-                                  "mean": ["group"]})  # fmt: skip
-    pairs = list(itertools.combinations(names, 2))
-    mean = idata.posterior["mean"]
-    difference = xr.concat([mean.sel(group=b, drop=True) - mean.sel(group=a, drop=True)
-                            for a, b in pairs], "pair")  # fmt: skip
-    idata.posterior["difference"] = difference.assign_coords(pair=[f"{b} - {a}" for a, b in pairs])
+    with warnings.catch_warnings():  # az.compare warns of its own scale choice
+        warnings.simplefilter("ignore", UserWarning)
+        loo = az.compare(fits, ic="loo")
+    chosen = str(loo.index[0])
+    posterior = fits[chosen].posterior
+    ppc = posterior_predictive_check(fits[chosen], candidates[chosen], high, typical,
+                                     key=jax.random.fold_in(key, 1))  # fmt: skip
+    summary = az.summary(fits[chosen], var_names=["mean"], kind="diagnostics")
+    diagnostics = pd.DataFrame(
+        summary[["r_hat", "ess_bulk", "ess_tail"]].to_numpy(),
+        index=pd.MultiIndex.from_product([coords["threshold"], names],
+                                         names=["threshold", "strategy"]),
+        columns=["r_hat", "ess_bulk", "ess_tail"],
+    )  # fmt: skip
+    converged = ((diagnostics.r_hat < 1.01) & (diagnostics.ess_bulk >= 400)
+                 & (diagnostics.ess_tail >= 400))  # fmt: skip
     rows = []
-    for (a, b), label in zip(pairs, idata.posterior.pair.values, strict=True):
-        draws = idata.posterior["difference"].sel(pair=label).values.ravel()
-        low, high = az.hdi(draws, hdi_prob=hdi_prob)
-        rows.append({"a": a, "b": b, "difference": float(draws.mean()), "hdi_low": float(low),
-                     "hdi_high": float(high), "rope": rope,
-                     "p_rope": float(np.mean(np.abs(draws) < rope)),
-                     "p_better": float(np.mean(draws > 0))})  # fmt: skip
-    summary = az.summary(idata, var_names=["pi", "mu", "sigma"], kind="diagnostics")
-    diagnostics = summary[["r_hat", "ess_bulk", "ess_tail"]]
-    converged = bool((diagnostics.r_hat < 1.01).all() and (diagnostics.ess_bulk >= 400).all()
-                     and (diagnostics.ess_tail >= 400).all())  # fmt: skip
-    return Comparison(idata, pd.DataFrame(rows), diagnostics, converged)
+    for a, b in itertools.combinations(names, 2):
+        difference = posterior["mean"].sel(strategy=a) - posterior["mean"].sel(strategy=b)
+        for threshold in coords["threshold"]:
+            draws = difference.sel(threshold=threshold).values.ravel()
+            low, high_hdi = az.hdi(draws, hdi_prob=hdi_prob)
+            fits_here = bool(ppc.passes.loc[(threshold, a)] and ppc.passes.loc[(threshold, b)])
+            mixed = bool(converged.loc[(threshold, a)] and converged.loc[(threshold, b)])
+            rows.append({"a": a, "b": b, "threshold": float(threshold),
+                         "difference": float(draws.mean()), "hdi_low": float(low),
+                         "hdi_high": float(high_hdi), "rope": rope,
+                         "p_rope": float(np.mean(np.abs(draws) < rope)),
+                         "p_lower": float(np.mean(draws < 0)), "ppc_passes": fits_here,
+                         "converged": mixed,
+                         "verdict": _verdict(low, high_hdi, rope, fits_here, mixed)})  # fmt: skip
+    return Comparison(chosen, loo, fits, ppc, diagnostics, pd.DataFrame(rows))
+
+
+def _verdict(low: float, high: float, rope: float, fits: bool, converged: bool) -> str:
+    """Kruschke's HDI + ROPE decision, given only where the model fits and has converged."""
+    if not fits:
+        return "no verdict: the model does not fit"
+    if not converged:
+        return "no verdict: not converged"
+    if high < -rope:
+        return "a lower"
+    if low > rope:
+        return "b lower"
+    if -rope <= low and high <= rope:
+        return "equivalent"
+    return "undecided"

@@ -16,6 +16,7 @@ __all__ = [
     "plot_calibration",
     "plot_errors",
     "plot_paths",
+    "plot_ppc",
     "plot_taxel_pressures",
     "tap_pressure",
 ]
@@ -181,4 +182,31 @@ def plot_calibration(curves: xr.Dataset, anchors) -> plt.Figure:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("Active perception in the calibrated world against the paper's anchors")
+    return fig
+
+
+def plot_ppc(checks: dict, labels: dict | None = None) -> plt.Figure:
+    """Posterior predictive checks: for each value (``checks``: value ->
+    `palpate.analysis.bayes.posterior_predictive_check` table), the observed mean and tail of
+    each strategy's run means against threshold (points), over the central interval of the
+    replicates' (bands); failed checks circled."""
+    labels = labels or {}
+    fig, axes = plt.subplots(2, len(checks), figsize=(5.2 * len(checks), 6.2), squeeze=False,
+                             sharex=True, constrained_layout=True)  # fmt: skip
+    for column, (value, table) in enumerate(checks.items()):
+        frame = table.reset_index()
+        for row, statistic in enumerate(("mean", "tail")):
+            ax = axes[row, column]
+            for i, (strategy, rows) in enumerate(frame.groupby("strategy", sort=False)):
+                colour, band = f"C{i}", (rows[f"{statistic}_low"], rows[f"{statistic}_high"])
+                ax.fill_between(rows.threshold, *band, color=colour, alpha=0.2, lw=0)
+                ax.plot(rows.threshold, rows[statistic], "o", ms=3, color=colour,
+                        label=strategy)  # fmt: skip
+                failed = rows[~rows.passes]
+                ax.plot(failed.threshold, failed[statistic], "o", ms=9, mfc="none", color="k")
+            ax.set_ylabel(f"{statistic} of run means, {labels.get(value, value)}", fontsize=8)
+            ax.set_xlabel("belief threshold" if row else "")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Posterior predictive checks: observed (points) within the replicates' central "
+                 "interval (bands); circled where not", fontsize=10)  # fmt: skip
     return fig

@@ -3,6 +3,7 @@ comparison and a manifest, under one directory with an ``index.md`` that links t
 
 from __future__ import annotations
 
+import itertools
 import json
 import platform
 import subprocess
@@ -16,7 +17,13 @@ import pandas as pd
 import xarray as xr
 
 from palpate.analysis import bayes, statistics
-from palpate.analysis.figures import adaptive_strategies, plot_adaptation, plot_errors, plot_paths
+from palpate.analysis.figures import (
+    adaptive_strategies,
+    plot_adaptation,
+    plot_errors,
+    plot_paths,
+    plot_ppc,
+)
 from palpate.analysis.paper import lost_summary, next_to_paper
 from palpate.analysis.tradeoff import excess_error, taps_to_reach
 
@@ -25,6 +32,7 @@ __all__ = ["markdown_table", "write_report"]
 PACKAGES = ("palpate", "jax", "numpyro", "funsor", "arviz", "statsmodels", "scipy", "xarray",
             "numpy", "pandas", "matplotlib")  # fmt: skip
 LABELS = {"angle_error_deg": "angle error (deg)", "position_error_mm": "position error (mm)"}
+BAYES_RUNS = 100
 
 
 def _commit() -> str:
@@ -93,7 +101,7 @@ class _Writer:
 
 def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.DataFrame | None = None,
                  key=None, timings: dict | None = None, command: str | None = None,
-                 progress: bool = False) -> Path:  # fmt: skip
+                 bayes_runs: int | None = BAYES_RUNS, progress: bool = False) -> Path:  # fmt: skip
     """Write the report of ``results`` (from `palpate.exploration.run_experiment`) to ``out``.
 
     Args:
@@ -102,6 +110,8 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
         key: PRNG key of the Bayesian fits (default ``PRNGKey(0)``).
         timings: seconds spent on each stage before the report, for the manifest.
         command: the command that made the results, for the manifest.
+        bayes_runs: the Bayesian comparison reads the first this many runs (None: all; 0:
+            none); its cost grows with them, and 100 decide most thresholds.
 
     Returns:
         the path of ``index.md``.
@@ -111,8 +121,6 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     out.mkdir(parents=True, exist_ok=True)
     w = _Writer(out)
     names = [str(s) for s in results.strategy.values]
-    runs = statistics.tidy_errors(results)  # the unit: a run's mean error at a threshold
-
     w.text("## Figures\n")
     w.figure("fig5_errors.png", "Figure 5: errors against threshold and reaction time",
              plot_errors(results))  # fmt: skip
@@ -137,20 +145,16 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
             "(more than 9 mm from the edge either way: `ClassSpace.off_band`).\n\n",
             index=False)  # fmt: skip
 
-    w.text("## The paper's statistics\n\nThe unit of observation is a run's mean error at one "
-           f"threshold, pooled over thresholds as the paper pools: {len(runs)} observations, "
-           f"{runs.groupby('strategy').size().iloc[0]} per strategy.\n")  # fmt: skip
-    w.table("table1", "Table 1: errors by strategy", statistics.describe(runs))
-    enough = results.sizes["run"] >= 2  # standard errors need two runs
+    enough = results.sizes["run"] >= 3  # a paired comparison needs three runs
     if len(names) > 1 and not enough:
-        w.text("One run is too few for the statistics: run at least two.\n")
+        w.text("## Statistics\n\nFewer than three runs are too few for the statistics.\n")
     elif len(names) > 1:
-        pairwise = statistics.pairwise_anova(runs)
-        for number, (pair, rows) in enumerate(pairwise.groupby("pair", sort=False), 2):
-            w.table(f"table{number}", f"Table {number}: one-way ANOVA, {pair}",
-                    rows.drop(columns="pair"), index=False)  # fmt: skip
-        _extra_tests(w, runs)
-        _bayesian(w, runs, key, progress)
+        _paper_tables(w, results)
+        _paired(w, results)
+        if bayes_runs == 0:
+            w.text("## Bayesian comparison\n\nLeft out (`bayes_runs=0`).\n")
+        else:
+            _bayesian(w, results, key, progress, bayes_runs)
     if "active" in names and len(names) > 1 and enough:
         w.text("## Accuracy against reaction time\n")
         w.table("taps_to_reach", "Taps each strategy needs to reach active perception's best "
@@ -192,55 +196,87 @@ def _seed(key):
     return 0 if key is None else [int(x) for x in jax.random.key_data(key).ravel()]
 
 
-def _extra_tests(w: _Writer, runs: pd.DataFrame) -> None:
-    w.text("## What the paper's ANOVA lacks\n\nThe errors are skewed and their variances "
-           "differ between strategies; these tests do not assume otherwise.\n")  # fmt: skip
-    rows = []
-    for value in statistics.ERRORS:
-        welch = statistics.welch_anova(runs, value)
-        h, p = statistics.kruskal(runs, value)
-        eta2, low, high = statistics.eta_squared(runs, value)
-        rows.append({"value": value, "welch_f": welch.f, "welch_df": f"{welch.df_between:g}, "
-                     f"{welch.df_within:.1f}", "welch_p": welch.p, "kruskal_h": h,
-                     "kruskal_p": p, "eta_squared": eta2, "eta_squared_95ci": f"{low:.3g}-"
-                     f"{high:.3g}"})  # fmt: skip
-    w.table("omnibus", "Welch's ANOVA, Kruskal-Wallis and eta squared (bootstrap 95 % interval)",
-            pd.DataFrame(rows), index=False)  # fmt: skip
-    for value in statistics.ERRORS:
-        label = LABELS[value]
-        w.table(f"tukey_{value}", f"Tukey HSD, {label}", statistics.tukey_hsd(runs, value),
-                index=False)  # fmt: skip
-        w.table(f"games_howell_{value}", f"Games-Howell, {label}",
-                statistics.games_howell(runs, value), index=False)  # fmt: skip
-        w.table(f"cohens_d_{value}", f"Cohen's d (95 % interval), {label}",
-                statistics.cohens_d(runs, value), index=False)  # fmt: skip
+def _paper_tables(w: _Writer, results: xr.Dataset) -> None:
+    runs = min(statistics.PAPER_RUNS_PER_THRESHOLD, results.sizes["run"])
+    frame = statistics.paper_observations(results, runs)
+    per = len(frame) // frame.strategy.nunique()
+    w.text("## The paper's Tables 1-4, as the paper computed them\n\nThe paper's unit, inferred "
+           "from its own tables (docs/method.md, \"Statistics\"): a run's mean error in classes "
+           f"(angle classes of 5 deg, position classes of 1 mm), {runs} runs at each of "
+           f"{results.sizes['threshold']} thresholds pooled: {per} per strategy (the paper's: "
+           "about 150, 144-165). These tables stand beside the paper's; what holds is in the "
+           "paired and Bayesian comparisons below.\n")  # fmt: skip
+    w.table("table1", "Table 1: errors by strategy, in classes",
+            statistics.describe(frame, statistics.PAPER_VALUES))  # fmt: skip
+    pairwise = statistics.pairwise_anova(frame, statistics.PAPER_VALUES)
+    for number, (pair, rows) in enumerate(pairwise.groupby("pair", sort=False), 2):
+        w.table(f"table{number}", f"Table {number}: one-way ANOVA, {pair}",
+                rows.drop(columns="pair"), index=False)  # fmt: skip
 
 
-def _bayesian(w: _Writer, runs: pd.DataFrame, key, progress: bool) -> None:
-    az = bayes.import_arviz()
-    w.text("## Bayesian comparison\n\nA hurdle log-normal model of run-mean errors by strategy "
-           "(`palpate.analysis.bayes`), NUTS; differences are of the strategies' mean errors, "
-           "the second minus the first, with 94 % HDIs, the region of practical equivalence "
-           "(ROPE) and the probability that the first strategy's error is smaller.\n")  # fmt: skip
-    fits = {value: bayes.compare_groups(runs, value, key=key, progress=progress)
+def _paired(w: _Writer, results: xr.Dataset) -> None:
+    names = [str(s) for s in results.strategy.values]
+    w.text("## Comparisons paired by run\n\nRun *i* uses the same key for every strategy and "
+           "threshold (`run_key`): the same start and the same noise. So each threshold's "
+           "difference of two strategies is measured within runs: the mean of the paired "
+           "differences of run means (first minus second), a BCa bootstrap 95 % interval, the "
+           "paired t-test's p where the differences pass Shapiro-Wilk at 0.05 and Wilcoxon's "
+           "signed-rank p where not (`test`; it is about the median difference, also given), "
+           "and Holm's adjustment over thresholds.\n")  # fmt: skip
+    for value in statistics.ERRORS:
+        pairs = itertools.combinations(names, 2)
+        table = pd.concat({f"{a} - {b}": statistics.paired_comparison(results, value, a, b)
+                           for a, b in pairs}, names=["pair"])  # fmt: skip
+        w.table(f"paired_{value}", f"Paired differences by threshold, {LABELS[value]}", table)
+    rows = [statistics.blocked_anova(results, value).reset_index().assign(value=value)
+            for value in statistics.ERRORS]  # fmt: skip
+    w.table("blocked_anova", "Omnibus: strategy x threshold, run as a block (two-way "
+            "repeated-measures ANOVA of run means; it assumes sphericity)",
+            pd.concat(rows).set_index(["value", "effect"]))  # fmt: skip
+
+
+def _bayesian(w: _Writer, results: xr.Dataset, key, progress: bool, bayes_runs) -> None:
+    runs = results.sizes["run"] if bayes_runs is None else min(bayes_runs, results.sizes["run"])
+    subset = results.isel(run=slice(runs))
+    w.text("## Bayesian comparison\n\nA model of run means per threshold "
+           "(`palpate.analysis.bayes`): a run effect shared by the strategies on a run, a "
+           "component for runs that lose the contour (anywhere between no error and the "
+           "largest), otherwise zero or Gamma; priors in the data's units. NUTS, 2 chains. "
+           "Three candidates, compared by leave-one-run-out LOO; the differences are read off "
+           f"the one LOO prefers, where its checks pass. The first {runs} runs.\n")  # fmt: skip
+    fits = {value: bayes.compare_strategies(subset, value, key=key, progress=progress)
             for value in statistics.ERRORS}  # fmt: skip
     for value, fit in fits.items():
-        status = ("All chains converged (r_hat < 1.01, ESS >= 400)." if fit.converged else
-                  "**Convergence check failed**: do not trust these numbers; see the "
-                  f"diagnostics in [bayes_diagnostics_{value}.csv](bayes_diagnostics_{value}.csv)"
-                  ".")  # fmt: skip
-        w.table(f"bayes_{value}", f"Posterior differences, {LABELS[value]}", fit.differences,
-                note=f"{status}\n\n", index=False)  # fmt: skip
+        loo = fit.loo[["rank", "elpd_loo", "p_loo", "elpd_diff", "se", "dse", "weight",
+                       "warning"]].rename_axis("model")  # fmt: skip
+        w.table(f"loo_{value}", f"LOO, {LABELS[value]}: chosen \"{fit.chosen}\"", loo,
+                note=_loo_note(fit))  # fmt: skip
+    w.figure("ppc.png", "Posterior predictive checks of the chosen models",
+             plot_ppc({v: f.ppc for v, f in fits.items()}, LABELS))  # fmt: skip
+    for value, fit in fits.items():
+        divergences = int(fit.fits[fit.chosen].sample_stats.diverging.sum())
+        converged = ((fit.diagnostics.r_hat < 1.01) & (fit.diagnostics.ess_bulk >= 400)
+                     & (fit.diagnostics.ess_tail >= 400))  # fmt: skip
+        note = (f"Checks of the chosen model: the posterior predictive check passes at "
+                f"{int(fit.ppc.passes.sum())} of {len(fit.ppc)} strategy-thresholds, the "
+                f"sampler converged (r_hat < 1.01, ESS >= 400) at {int(converged.sum())} of "
+                f"{len(converged)}, with {divergences} divergences; diagnostics in "
+                f"[bayes_diagnostics_{value}.csv](bayes_diagnostics_{value}.csv). A verdict "
+                "is given only where both pass: the 94 % HDI of the difference (first minus "
+                "second) outside the ROPE ('a lower' or 'b lower') or inside it "
+                "('equivalent').\n\n")  # fmt: skip
+        w.table(f"bayes_{value}", f"Posterior differences, {LABELS[value]}",
+                fit.differences.set_index(["a", "b", "threshold"]), note=note)  # fmt: skip
         fit.diagnostics.to_csv(w.out / f"bayes_diagnostics_{value}.csv")
-        w.files.append(f"bayes_diagnostics_{value}.csv")
-    fig, axes = plt.subplots(1, len(fits), figsize=(11, 3.2), constrained_layout=True)
-    for ax, (value, fit) in zip(axes, fits.items(), strict=True):
-        az.plot_forest(fit.idata, var_names=["difference"], hdi_prob=0.94, combined=True,
-                       textsize=8, ax=ax)  # fmt: skip
-        rope = fit.differences.rope.iloc[0]
-        ax.axvspan(-rope, rope, color="0.85", zorder=0)
-        ax.axvline(0, color="0.4", lw=0.8)
-        ax.set_title(LABELS[value], fontsize=9)
-    fig.suptitle("Differences of mean errors: posterior mean and 94 % HDI, ROPE shaded",
-                 fontsize=10)  # fmt: skip
-    w.figure("forest.png", "Forest plot of the Bayesian differences", fig)
+        fit.ppc.to_csv(w.out / f"ppc_{value}.csv")
+        w.files += [f"bayes_diagnostics_{value}.csv", f"ppc_{value}.csv"]
+
+
+def _loo_note(fit) -> str:
+    loo = fit.loo
+    runner = loo.iloc[1]
+    return (
+        f'"{fit.chosen}" leads "{loo.index[1]}" by {runner.elpd_diff:.1f} nats (standard '
+        f"error {runner.dse:.1f}). `warning` marks Pareto k above 0.7 for some runs: their "
+        "LOO terms are estimates of less certainty.\n\n"
+    )

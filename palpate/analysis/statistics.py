@@ -1,13 +1,18 @@
-"""The paper's statistics (Table 1, one-way ANOVA in Tables 2-4) and what they lack.
+"""The paper's statistics (Table 1, one-way ANOVA in Tables 2-4), and comparisons that hold.
 
-Every function takes a tidy DataFrame (one row per observation, a group column and value
-columns) or an experiment's results Dataset, which `tidy_errors` turns into one. The unit of
-observation matters: the decisions of a run are not independent (a run that loses the contour
-errs for many decisions), so the default unit is the run, its mean error at one threshold.
+The unit of observation matters. The decisions of a run are not independent (a run that loses
+the contour errs for many decisions), so the unit is the run: its mean error at one threshold.
+Runs are paired: run ``i`` uses the same PRNG key (``run_key``) for every strategy and
+threshold, so it starts at the same place and draws the same noise, and the difference between
+two strategies is best measured within runs (`paired_comparison`, per threshold, Holm-adjusted;
+`blocked_anova`, the omnibus with run as a block). Pooling thresholds lets the spread between
+them dominate the error term.
 
-The errors are skewed and their variances differ between strategies, which one-way ANOVA
-assumes away, so beside it: Welch's ANOVA, Kruskal-Wallis, Tukey HSD and Games-Howell pairwise
-tests, and effect sizes with confidence intervals.
+The paper's Tables 1-4 pool about 150 run means per strategy over thresholds, angles in
+classes (`paper_observations`; the inference is in docs/method.md). For independent groups:
+Welch's ANOVA, Kruskal-Wallis, Tukey HSD, Games-Howell and effect sizes with intervals.
+Functions take a tidy DataFrame (a row per observation, a group column and value columns) or
+an experiment's results Dataset, which `tidy_errors` turns into one.
 """
 
 from __future__ import annotations
@@ -20,11 +25,15 @@ import pandas as pd
 import xarray as xr
 from scipy import stats
 
+from palpate.models.classes import ClassSpace
+
 __all__ = [
     "ERRORS",
     "PAPER_ALPHA",
+    "PAPER_VALUES",
     "AnovaResult",
     "anova_oneway",
+    "blocked_anova",
     "cohens_d",
     "describe",
     "eta_squared",
@@ -32,7 +41,11 @@ __all__ = [
     "group_values",
     "kruskal",
     "observations",
+    "paired_comparison",
     "pairwise_anova",
+    "paper_observations",
+    "rm_anova",
+    "run_means",
     "tidy_errors",
     "tukey_hsd",
     "welch_anova",
@@ -40,6 +53,9 @@ __all__ = [
 
 ERRORS = ("angle_error_deg", "position_error_mm")
 PAPER_ALPHA = 0.001  # the paper's significance level
+PAPER_VALUES = ("angle_error_classes", "position_error_classes")  # `paper_observations`
+PAPER_RUNS_PER_THRESHOLD = 7  # 7 x 21 thresholds = 147 observations: docs/method.md
+NORMALITY_ALPHA = 0.05  # Shapiro-Wilk level below which paired differences are not normal
 
 
 def tidy_errors(results: xr.Dataset, unit: str = "run", thresholds=None) -> pd.DataFrame:
@@ -261,3 +277,152 @@ def cohens_d(data, value: str, group: str = "strategy", pairs=None,
         se = np.sqrt((n1 + n2) / (n1 * n2) + d**2 / (2 * (n1 + n2)))
         rows.append({"a": a, "b": b, "d": d, "low": d - z * se, "high": d + z * se})
     return pd.DataFrame(rows)
+
+
+def run_means(results: xr.Dataset, value: str, strategies=None) -> xr.DataArray:
+    """``value`` averaged over each run's decisions, ``[strategy, threshold, run]``, with runs
+    matched by their key: where ``run_key`` differs between strategies (results put together
+    from several experiments), only the runs whose key every strategy has are kept, in the
+    first strategy's order.
+
+    Raises:
+        ValueError: no ``run_key`` (the runs cannot be paired), or no run shared by all.
+    """
+    if value not in results:
+        raise ValueError(f"results lack {value!r}; they have {sorted(results.data_vars)}")
+    if "run_key" not in results:
+        raise ValueError("results have no run_key, so their runs cannot be paired; rerun them "
+                         "with palpate.exploration.run_experiment")  # fmt: skip
+    names = [str(s) for s in results.strategy.values] if strategies is None else list(strategies)
+    unknown = set(names) - {str(s) for s in results.strategy.values}
+    if unknown:
+        raise ValueError(f"unknown strategies {sorted(unknown)}")
+    means = results[value].sel(strategy=names).mean("decision")
+    keys = results.run_key
+    if "strategy" not in keys.dims:
+        return means
+    words = {name: [tuple(k) for k in keys.sel(strategy=name).values] for name in names}
+    shared = set.intersection(*(set(w) for w in words.values()))
+    order = [k for k in words[names[0]] if k in shared]
+    if not order:
+        raise ValueError(f"strategies {names} share no run key: their runs are not paired")
+    columns = [means.sel(strategy=name).isel(run=[words[name].index(k) for k in order])
+               .assign_coords(run=np.arange(len(order))) for name in names]  # fmt: skip
+    return xr.concat(columns, "strategy")
+
+
+def paired_comparison(results: xr.Dataset, value: str, a: str, b: str, level: float = 0.95,
+                      *, n_resamples: int = 9999, seed: int = 0) -> pd.DataFrame:  # fmt: skip
+    """Strategy ``a`` against ``b`` at each threshold, paired by run (`run_means`).
+
+    The interval is a BCa bootstrap of the mean paired difference (``scipy.stats.bootstrap``,
+    resampling runs). The p-value is the paired t-test's where the differences pass
+    Shapiro-Wilk at `NORMALITY_ALPHA`, else the Wilcoxon signed-rank test's (which asks the
+    differences to be symmetric, not normal: a difference of strategies on the same runs is
+    symmetric under no effect); ``test`` says which. ``p_holm`` adjusts over thresholds (Holm).
+
+    Returns:
+        indexed by threshold: ``mean_difference`` (a minus b), ``median_difference`` (what the
+        Wilcoxon test is about), ``ci_low``, ``ci_high`` (of the mean), ``p``, ``p_holm``,
+        ``test`` and ``n`` (paired runs).
+    """
+    from statsmodels.stats.multitest import multipletests
+
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    means = run_means(results, value, (a, b))
+    if means.sizes["run"] < 3:
+        raise ValueError(f"a paired comparison needs at least 3 runs, got {means.sizes['run']}")
+    rng = np.random.default_rng(seed)
+    rows = []
+    for threshold in means.threshold.values:
+        d = (means.sel(strategy=a) - means.sel(strategy=b)).sel(threshold=threshold).values
+        rows.append({"threshold": float(threshold), **_paired(d, level, n_resamples, rng)})
+    table = pd.DataFrame(rows).set_index("threshold")
+    table["p_holm"] = multipletests(table.p.to_numpy(), method="holm")[1]
+    return table[
+        ["mean_difference", "median_difference", "ci_low", "ci_high", "p", "p_holm", "test", "n"]
+    ]
+
+
+def _paired(d: np.ndarray, level: float, n_resamples: int, rng) -> dict:
+    """The mean of paired differences ``d`` with its bootstrap interval and test."""
+    row = {
+        "mean_difference": float(d.mean()),
+        "median_difference": float(np.median(d)),
+        "n": d.size,
+    }
+    if np.ptp(d) == 0:  # every run agrees: nothing to resample, no spread to test against
+        p = 1.0 if d[0] == 0 else 0.0
+        return {**row, "ci_low": float(d[0]), "ci_high": float(d[0]), "p": p, "test": "none"}
+    ci = stats.bootstrap((d,), np.mean, confidence_level=level, n_resamples=n_resamples,
+                         method="BCa", random_state=rng).confidence_interval  # fmt: skip
+    if stats.shapiro(d).pvalue >= NORMALITY_ALPHA:
+        test, p = "t", stats.ttest_1samp(d, 0.0).pvalue
+    else:
+        test, p = "wilcoxon", stats.wilcoxon(d).pvalue
+    return {**row, "ci_low": float(ci.low), "ci_high": float(ci.high), "p": float(p), "test": test}
+
+
+def blocked_anova(results: xr.Dataset, value: str, strategies=None) -> pd.DataFrame:
+    """The omnibus strategy x threshold ANOVA with run as a block: the two-way repeated-measures
+    ANOVA (`rm_anova`) of run means, as the runs are paired.
+
+    It assumes sphericity (no Greenhouse-Geisser correction), so read its p-values with the
+    per-threshold `paired_comparison` beside them.
+    """
+    means = run_means(results, value, strategies).transpose("run", "strategy", "threshold")
+    return rm_anova(means.values, ("strategy", "threshold"))
+
+
+def rm_anova(y, factors=("a", "b")) -> pd.DataFrame:
+    """Two-way repeated-measures ANOVA of a balanced design ``y`` ``[subject, a, b]``, each
+    effect tested against its interaction with the subject (as statsmodels' ``AnovaRM``, whose
+    dummy-coded fit takes 12 s at 100 subjects and 5 min at 300; these sums of squares are
+    closed-form).
+
+    Returns:
+        a row per effect (``a``, ``b``, ``a:b``, named by ``factors``): ``f``, ``df_num``,
+        ``df_den``, ``p``, and the mean squares ``ms`` and ``ms_error``.
+    """
+    y = np.asarray(y, float)
+    if y.ndim != 3 or min(y.shape) < 2:
+        raise ValueError(f"y must be [subject, a, b] with at least 2 of each, got {y.shape}")
+    n, p, q = y.shape
+    grand = y.mean()
+    sub, a, b = y.mean((1, 2)), y.mean((0, 2)), y.mean((0, 1))
+    sa, sb, ab = y.mean(2), y.mean(1), y.mean(0)
+    effects = {
+        factors[0]: (n * q * ((a - grand) ** 2).sum(), p - 1,
+                     q * ((sa - sub[:, None] - a + grand) ** 2).sum()),
+        factors[1]: (n * p * ((b - grand) ** 2).sum(), q - 1,
+                     p * ((sb - sub[:, None] - b + grand) ** 2).sum()),
+        f"{factors[0]}:{factors[1]}": (
+            n * ((ab - a[:, None] - b + grand) ** 2).sum(), (p - 1) * (q - 1),
+            ((y - sa[:, :, None] - sb[:, None, :] - ab + sub[:, None, None] + a[:, None]
+              + b - grand) ** 2).sum()),
+    }  # fmt: skip
+    rows = []
+    for name, (ss, df, ss_error) in effects.items():
+        df_error = df * (n - 1)
+        ms, ms_error = ss / df, ss_error / df_error
+        with np.errstate(divide="ignore", invalid="ignore"):  # no error variance: NaN
+            f = ms / ms_error
+        rows.append({"effect": name, "f": f, "df_num": float(df), "df_den": float(df_error),
+                     "p": float(stats.f.sf(f, df, df_error)), "ms": ms,
+                     "ms_error": ms_error})  # fmt: skip
+    return pd.DataFrame(rows).set_index("effect")
+
+
+def paper_observations(results: xr.Dataset, runs_per_threshold: int = PAPER_RUNS_PER_THRESHOLD,
+                       classes: ClassSpace = ClassSpace()) -> pd.DataFrame:  # fmt: skip
+    """The paper's unit, as far as its Tables 1-4 let us infer it (docs/method.md): a run's mean
+    error, the first ``runs_per_threshold`` runs at every threshold pooled (7 x 21 = 147 per
+    strategy; the paper's are about 150), in classes: a tidy frame with `PAPER_VALUES`."""
+    if not 1 <= runs_per_threshold <= results.sizes["run"]:
+        raise ValueError(f"runs_per_threshold must be 1 to {results.sizes['run']} (the results' "
+                         f"runs), got {runs_per_threshold}")  # fmt: skip
+    frame = tidy_errors(results.isel(run=slice(runs_per_threshold)))
+    frame[PAPER_VALUES[0]] = frame.pop("angle_error_deg") / classes.angle_step_deg
+    frame[PAPER_VALUES[1]] = frame.pop("position_error_mm") / classes.position_step_mm
+    return frame

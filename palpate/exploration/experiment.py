@@ -79,7 +79,9 @@ def run_experiment(
         ``position_error_mm``, ``taps``, ``decided``, ``lost`` (the sensor off the explored
         band at the decision's last tap: `ClassSpace.off_band`), the perceived and true angles and
         positions, the path ``x_mm``, ``y_mm``, and the adaptation: ``delta`` (angle classes),
-        ``alpha`` and ``prediction_correct`` (NaN where a strategy made no prediction).
+        ``alpha`` and ``prediction_correct`` (NaN where a strategy made no prediction); and
+        ``run_key`` ``(run, key_word)``, each run's PRNG key, shared by every strategy and
+        threshold: the runs are paired (`palpate.analysis.statistics.paired_comparison`).
     """
     classes: ClassSpace = environment.classes
     thresholds = check_thresholds(thresholds)
@@ -120,10 +122,18 @@ def run_experiment(
                                           *(c.result() for c in row)) for row in calls]  # fmt: skip
             records.append(jax.tree.map(lambda *xs: np.stack(xs), *per_threshold))
     record = jax.tree.map(lambda *xs: np.stack(xs), *records)  # [strategy, threshold, run, dec]
-    return _to_dataset(record, strategies, thresholds, classes, likelihood, contour, environment)
+    return _to_dataset(record, keys, strategies, thresholds, classes, likelihood, contour,
+                       environment)  # fmt: skip
 
 
-def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environment):
+def _key_words(keys) -> np.ndarray:
+    """The raw words of PRNG keys ``[n]`` (typed or legacy uint32), ``[n, words]``."""
+    if jax.dtypes.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        keys = jax.random.key_data(keys)
+    return np.asarray(keys, np.uint32)
+
+
+def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, environment):
     angle_error, position_error = classes.class_errors(
         r.angle_class, r.position_class, r.true_angle_class, r.true_position_class
     )
@@ -146,8 +156,10 @@ def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environ
         "alpha": r.alpha,
         "prediction_correct": r.prediction_correct,
     }
+    data = {name: (dims, np.asarray(value)) for name, value in variables.items()}
+    data["run_key"] = (("run", "key_word"), _key_words(keys))
     return xr.Dataset(
-        {name: (dims, np.asarray(value)) for name, value in variables.items()},
+        data,
         coords={
             "strategy": [s.name for s in strategies],
             "threshold": thresholds,
@@ -158,5 +170,7 @@ def _to_dataset(r, strategies, thresholds, classes, likelihood, contour, environ
             "likelihood": repr(likelihood),
             "contour": repr(contour),
             "environment": type(environment).__name__,
+            "pairing": "run i uses the key run_key[i] for every strategy and threshold (its "
+            "start and its taps' noise), so errors are paired by run",
         },
     )

@@ -1,55 +1,90 @@
 import jax
+import jax.numpy as jnp
 import numpy as np
-import pandas as pd
 import pytest
+from scipy import integrate
 
-from palpate.analysis.bayes import compare_groups
+from palpate.analysis.bayes import (
+    CANDIDATES,
+    Candidate,
+    ErrorDistribution,
+    compare_strategies,
+    highest_errors,
+    posterior_predictive_check,
+    run_log_likelihood,
+)
+from tests.analysis.synthetic import paired_results, true_difference
+
+HIGH = highest_errors()["angle_error_deg"]
+FACTORS, LOST = [1.0, 2.0], 0.05
 
 
-def hurdle(rng, n, pi, mu, sigma):
-    return np.where(rng.uniform(size=n) < pi, rng.lognormal(mu, sigma, n), 0.0)
+def test_the_error_distribution_is_normalised_and_has_its_mean():
+    d = ErrorDistribution(zero=0.2, lost=0.1, concentration=3.0, rate=0.5, high=HIGH)
+    density = lambda y: float(jnp.exp(d.log_prob(jnp.float32(y))))  # noqa: E731
+    mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0], limit=200)[0]
+    assert mass + float(jnp.exp(d.log_prob(0.0))) == pytest.approx(1.0, abs=1e-4)
+    draws = d.sample(jax.random.PRNGKey(0), (200_000,))
+    assert float(draws.mean()) == pytest.approx(float(d.mean), rel=0.01)
+    assert float((draws == 0).mean()) == pytest.approx(0.9 * 0.2, abs=0.005)
+    assert float((draws > 40).mean()) == pytest.approx(0.1 * 140 / HIGH, abs=0.005)  # lost
+
+
+def test_the_run_likelihood_integrates_the_run_effect_out():
+    """Adaptive Gauss-Hermite against a brute-force grid over the run effect."""
+    rng = np.random.default_rng(0)
+    y = rng.gamma(3.0, 3.0, (2, 4, 3)).astype(np.float32)
+    n = 5
+    samples = {"log_mean": jnp.asarray(rng.normal(2.0, 0.2, (n, 2, 1, 3))),
+               "concentration": jnp.asarray(rng.uniform(2, 5, (n, 2, 1, 3))),
+               "zero": jnp.full((n, 2, 1, 3), 0.05), "lost": jnp.full((n, 2, 1, 3), 0.05),
+               "tau": jnp.asarray(rng.uniform(0.2, 0.6, (n, 2, 1, 1))),
+               "z": jnp.asarray(rng.normal(0, 1, (n, 2, 4, 1)))}  # fmt: skip
+    candidate = Candidate(paired=True, lost=True)
+    got = run_log_likelihood(samples, y, HIGH, candidate)
+    z = np.linspace(-8, 8, 4001)
+    for i in range(n):
+        params = {k: v[i] for k, v in samples.items()}
+        u = params["tau"][None] * jnp.asarray(z)[:, None, None, None]  # [grid, t, r, 1]
+        from palpate.analysis.bayes import _observation
+
+        log_p = _observation(params, HIGH, u, candidate).log_prob(y).sum(-1)  # [grid, t, r]
+        integrand = np.exp(np.asarray(log_p, float)) * np.exp(-(z**2) / 2)[:, None, None]
+        expected = np.log(np.trapezoid(integrand, z, axis=0) / np.sqrt(2 * np.pi))
+        np.testing.assert_allclose(got[i], expected, rtol=1e-4)
 
 
 @pytest.fixture(scope="module")
-def synthetic():
-    """Three groups of known hurdle log-normal errors; b and c have the same mean."""
-    rng = np.random.default_rng(0)
-    # c's mean equals b's: pi_c exp(0.6 + 0.32) = 0.5 exp(1.0 + 0.32)
-    truth = {"a": (0.9, 0.0, 0.5), "b": (0.5, 1.0, 0.8), "c": (0.5 * np.exp(0.4), 0.6, 0.8)}
-    frame = pd.DataFrame([{"g": g, "y": y} for g, p in truth.items()
-                          for y in hurdle(rng, 500, *p)])  # fmt: skip
-    means = {g: pi * np.exp(mu + sigma**2 / 2) for g, (pi, mu, sigma) in truth.items()}
-    return frame, truth, means
+def comparison():
+    """Run means not drawn from the model: Gamma run effects and noise about 10 deg, and 5 % of
+    runs lost far out, uniformly between 100 and 170 deg (as the weighted prior's are); "b"
+    errs twice as much at the second threshold."""
+    results = paired_results(np.random.default_rng(5), FACTORS, 100, LOST, (100.0, 170.0))
+    return results, compare_strategies(results, "angle_error_deg", key=jax.random.PRNGKey(2))
 
 
-def test_the_model_recovers_known_parameters_and_differences(synthetic):
-    frame, truth, means = synthetic
-    fit = compare_groups(frame, "y", "g", rope=0.1, key=jax.random.PRNGKey(1))
-    assert fit.converged, fit.diagnostics
-    posterior = fit.idata.posterior
-    for g, (pi, mu, sigma) in truth.items():
-        assert float(posterior.pi.sel(group=g).mean()) == pytest.approx(pi, abs=0.06)
-        assert float(posterior.mu.sel(group=g).mean()) == pytest.approx(mu, abs=0.15)
-        assert float(posterior.sigma.sel(group=g).mean()) == pytest.approx(sigma, abs=0.1)
-    rows = fit.differences.set_index(["a", "b"])
-    for (a, b), row in rows.iterrows():
-        true = means[b] - means[a]
-        assert row.hdi_low < true < row.hdi_high, (a, b, true, row)
-    assert rows.loc[("a", "b"), "p_better"] > 0.99 and rows.loc[("a", "b"), "p_rope"] < 0.01
-    equal = rows.loc[("b", "c")]  # equal means: no side is favoured
-    assert equal.hdi_low < 0 < equal.hdi_high and 0.05 < equal.p_better < 0.95
+def test_the_bayesian_interval_covers_the_known_difference(comparison):
+    results, fit = comparison
+    assert fit.chosen == "paired, lost"  # LOO prefers the run effect and the lost component
+    d = fit.differences.set_index("threshold")
+    truth = true_difference(FACTORS, LOST)
+    assert ((d.hdi_low <= truth) & (truth <= d.hdi_high)).all(), (d, truth)
+    assert d.ppc_passes.all() and d.converged.all()
+    assert d.verdict.iloc[1] == "a lower"  # the HDI is below the ROPE
+    assert d.verdict.iloc[0] in ("undecided", "equivalent")
 
 
-def test_a_failed_convergence_check_is_reported(synthetic):
-    frame, _, _ = synthetic
-    fit = compare_groups(frame, "y", "g", rope=0.1, num_warmup=5, num_samples=20, num_chains=2)
-    assert not fit.converged
-    assert (fit.diagnostics.ess_bulk < 400).any()
+def test_the_checks_flag_a_model_without_the_tail(comparison):
+    results, fit = comparison
+    name = "paired, no lost component"
+    ppc = posterior_predictive_check(fit.fits[name], CANDIDATES[name], HIGH, 10.0)
+    assert not ppc.passes.all()
+    assert fit.loo.loc[name, "elpd_diff"] > 4 * fit.loo.loc[name, "dse"]  # LOO agrees
 
 
-def test_bad_input_is_refused():
-    frame = pd.DataFrame({"g": ["a", "a", "b", "b"], "y": [1.0, -1.0, 2.0, 3.0]})
-    with pytest.raises(ValueError, match="non-negative"):
-        compare_groups(frame, "y", "g", rope=0.1)
-    with pytest.raises(ValueError, match="no default ROPE"):
-        compare_groups(frame.assign(y=1.0), "y", "g")
+def test_compare_strategies_refuses_what_it_cannot_model(comparison):
+    results, _ = comparison
+    with pytest.raises(ValueError, match="no prior scale"):
+        compare_strategies(results, "taps")
+    with pytest.raises(ValueError, match="two strategies"):
+        compare_strategies(results, "angle_error_deg", strategies=["a"])

@@ -1,6 +1,7 @@
 import numpy as np
 import pandas as pd
 import pytest
+import xarray as xr
 from scipy import stats
 
 from palpate.analysis.statistics import (
@@ -10,11 +11,16 @@ from palpate.analysis.statistics import (
     eta_squared,
     games_howell,
     kruskal,
+    paired_comparison,
     pairwise_anova,
+    paper_observations,
+    rm_anova,
+    run_means,
     tidy_errors,
     tukey_hsd,
     welch_anova,
 )
+from tests.analysis.synthetic import paired_results, true_difference
 
 # Montgomery, Design and Analysis of Experiments, Example 3.1: tensile strength (lb/in^2) of a
 # synthetic fibre by cotton weight percentage, five replicates each.
@@ -128,3 +134,98 @@ def test_bad_input_gives_clear_errors():
         welch_anova(frame, "z", "g")
     with pytest.raises(ValueError, match="at least 2 groups"):
         anova_oneway(tidy({1: [1.0, 2.0]}), "y", "g")
+
+
+# Rutherford, Introducing ANOVA and ANCOVA (2001), p. 86: a two-factor (A: 2, B: 3) fully
+# repeated-measures design, 8 subjects; y[a, b, subject]
+RUTHERFORD = np.array([[[7, 3, 6, 6, 5, 8, 6, 7], [7, 11, 9, 11, 10, 10, 11, 11],
+                        [8, 14, 10, 11, 12, 10, 11, 12]],
+                       [[16, 7, 11, 9, 10, 11, 8, 8], [16, 10, 13, 10, 10, 14, 11, 12],
+                        [24, 29, 10, 22, 25, 28, 22, 24]]], float)  # fmt: skip
+
+
+def test_the_repeated_measures_anova_reproduces_the_textbook_table():
+    # the book's table: MS 432 / 336 / 112 against 10.76 (7 df) / 11.50 (14) / 6.55 (14),
+    # F 40.14 / 29.22 / 17.11
+    table = rm_anova(RUTHERFORD.transpose(2, 0, 1))
+    np.testing.assert_allclose(table.ms, [432, 336, 112])
+    np.testing.assert_allclose(table.ms_error, [10.76, 11.50, 6.55], atol=5e-3)
+    np.testing.assert_allclose(table.f, [40.14, 29.22, 17.11], atol=5e-3)
+    np.testing.assert_array_equal(table.df_num, [1, 2, 2])
+    np.testing.assert_array_equal(table.df_den, [7, 14, 14])
+    assert (table.p < 0.001).all()
+
+
+def test_the_repeated_measures_anova_matches_statsmodels_anovarm():
+    from statsmodels.stats.anova import AnovaRM
+
+    rng = np.random.default_rng(3)
+    y = rng.normal(size=(6, 3, 4)) + rng.normal(size=(6, 1, 1)) + [[[0.0], [0.5], [1.0]]]
+    frame = pd.DataFrame([{"s": i, "a": str(j), "b": str(k), "y": y[i, j, k]}
+                          for i, j, k in np.ndindex(y.shape)])  # fmt: skip
+    expected = AnovaRM(frame, "y", "s", within=["a", "b"]).fit().anova_table
+    table = rm_anova(y)
+    np.testing.assert_allclose(table.f, expected["F Value"])
+    np.testing.assert_allclose(table.p, expected["Pr > F"])
+
+
+def test_the_paired_bootstrap_covers_the_truth_and_holds_its_level():
+    """200 data sets (one a threshold) of 100 runs, as the default experiment, with run
+    effects and noise as spread as active perception's (c.v. 1/2) and 5 % lost runs; in such
+    tails the nominal 95 % covers about 92 %, with a tighter bulk about 90 %."""
+    rng = np.random.default_rng(0)
+    factors = np.full(200, 1.15)
+    lost = dict(n_runs=100, lost=0.05, cv=0.5)
+    table = paired_comparison(paired_results(rng, factors, **lost), "angle_error_deg", "a", "b",
+                              n_resamples=2000)  # fmt: skip
+    truth = true_difference(factors, lost["lost"])
+    covered = (table.ci_low <= truth) & (truth <= table.ci_high)
+    assert covered.mean() >= 0.90
+    assert set(table.test) <= {"t", "wilcoxon"} and (table.n == 100).all()
+    null = paired_comparison(paired_results(rng, np.ones(200), **lost), "angle_error_deg", "a",
+                             "b", n_resamples=2000)  # fmt: skip
+    assert (null.p < 0.05).mean() <= 0.08
+    assert (null.p_holm >= null.p).all() and null.p_holm.max() <= 1.0
+
+
+def test_paired_comparison_detects_a_shift_and_adjusts_over_thresholds():
+    rng = np.random.default_rng(1)
+    results = paired_results(rng, [1.0, 1.6], 60, lost=0.0)
+    table = paired_comparison(results, "angle_error_deg", "a", "b")
+    assert table.p_holm.iloc[1] < 1e-4 < 0.05 < table.p_holm.iloc[0]
+    assert table.ci_high.iloc[1] < 0 < table.ci_high.iloc[0]
+    assert table.mean_difference.iloc[1] == pytest.approx(true_difference([1.6])[0], rel=0.2)
+
+
+def test_runs_are_paired_by_their_key():
+    rng = np.random.default_rng(2)
+    results = paired_results(rng, [1.2], 6)
+    # b's runs recorded in another order, and one of them missing: matched by key
+    shuffled = results.sel(strategy=["b"]).isel(run=[5, 3, 1, 0, 2])
+    shuffled["run_key"] = results.run_key.isel(run=[5, 3, 1, 0, 2])
+    shuffled = shuffled.assign_coords(run=np.arange(5))
+    combined = xr.concat([results.sel(strategy=["a"]), shuffled], "strategy", join="outer",
+                         data_vars="all")  # fmt: skip
+    means = run_means(combined, "angle_error_deg")
+    expected = results.angle_error_deg.isel(decision=0)
+    np.testing.assert_array_equal(means.sel(strategy="b"), expected.sel(strategy="b").isel(
+        run=[0, 1, 2, 3, 5]))  # fmt: skip
+    np.testing.assert_array_equal(means.sel(strategy="a"), expected.sel(strategy="a").isel(
+        run=[0, 1, 2, 3, 5]))  # fmt: skip
+    with pytest.raises(ValueError, match="cannot be paired"):
+        run_means(results.drop_vars("run_key"), "angle_error_deg")
+    apart = combined.copy()
+    apart["run_key"] = apart.run_key + xr.DataArray([0, 100], dims="strategy").astype(np.uint32)
+    with pytest.raises(ValueError, match="share no run key"):
+        run_means(apart, "angle_error_deg")
+
+
+def test_the_paper_unit_is_seven_runs_a_threshold_in_classes():
+    rng = np.random.default_rng(4)
+    results = paired_results(rng, [1.0, 1.1, 1.2], 9)
+    frame = paper_observations(results)
+    assert frame.groupby("strategy").size().tolist() == [21, 21]
+    expected = results.angle_error_deg.isel(run=slice(7)).values.ravel() / 5.0
+    np.testing.assert_allclose(np.sort(frame.angle_error_classes), np.sort(expected))
+    with pytest.raises(ValueError, match="runs_per_threshold"):
+        paper_observations(results, 10)

@@ -64,6 +64,9 @@ def test_experiment_equals_a_plain_loop_over_runs(fitted):
     results = run_experiment(likelihood, params, environment, thresholds=thresholds, n_runs=3,
                              n_decisions=4, key=key, runs_per_batch=2, progress=False)  # fmt: skip
     observe = environment.observer(likelihood, params)
+    # every strategy and threshold shares run i's key: the runs are paired, and say so
+    np.testing.assert_array_equal(results.run_key, np.asarray(jax.random.split(key, 3)))
+    assert "paired" in results.attrs["pairing"]
     for i, run_key in enumerate(jax.random.split(key, 3)):
         for j, threshold in enumerate(thresholds):
             record = run(run_key, threshold, observe=observe, n_decisions=4, max_taps=50,
