@@ -364,7 +364,7 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
     posterior = fits[chosen].posterior
     ppc = posterior_predictive_check(fits[chosen], candidates[chosen], high, typical,
                                      key=jax.random.fold_in(key, 1))  # fmt: skip
-    summary = az.summary(fits[chosen], var_names=["mean"], kind="diagnostics")
+    summary = az.summary(fits[chosen], var_names=["mean"], kind="diagnostics", round_to="none")
     diagnostics = pd.DataFrame(
         summary[["r_hat", "ess_bulk", "ess_tail"]].to_numpy(),
         index=pd.MultiIndex.from_product([coords["threshold"], names],

@@ -70,6 +70,8 @@ def test_the_bayesian_interval_covers_the_known_difference(comparison):
     truth = true_difference(FACTORS, LOST)
     assert ((d.hdi_low <= truth) & (truth <= d.hdi_high)).all(), (d, truth)
     assert d.ppc_passes.all() and d.converged.all()
+    # convergence is judged on unrounded diagnostics (az.summary rounds r_hat to 0.01)
+    assert (fit.diagnostics.r_hat * 100 % 1 != 0).any() and (fit.diagnostics.r_hat < 1.01).all()
     assert d.verdict.iloc[1] == "a lower"  # the HDI is below the ROPE
     assert d.verdict.iloc[0] in ("undecided", "equivalent")
 
