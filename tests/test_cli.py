@@ -130,7 +130,7 @@ def test_reproduce_takes_strategies_with_commas_and_the_adaptation_modes(default
     assert not (out / "fig7_weighted_prior.png").exists()
     assert (out / "fig8_weighted_posterior.png").exists()
     assert not (out / "likelihoods.csv").exists()
-    note = "One run is too few for the statistics"
+    note = "Fewer than three runs are too few for the statistics"
     assert note in (out / "index.md").read_text()
 
 

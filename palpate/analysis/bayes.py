@@ -7,18 +7,21 @@ threshold has parameters of its own (one program fits them all, independently):
 - a run effect ``u[t, r] ~ Normal(0, tau_t)`` on the log of the error, shared by the strategies
   on that run (the runs are paired: the same start and the same noise key);
 - a run is lost with probability ``lost[t, s]``: its mean error is then anywhere between 0 and
-  the largest there can be (``Uniform(0, high)``; 180 deg, 17 mm);
+  the largest there can be (``high``: 180 deg, 17 mm), about ``lost_where[t, s]`` of the way
+  (``high Beta(2 w, 2 (1 - w))``, as broad as a uniform; a strategy that loses its way may err
+  near 180 deg, another near 60);
 - otherwise it is 0 with probability ``zero[t, s]`` (every decision right), or Gamma with mean
   ``exp(log_mean[t, s] + u[t, r])`` and shape ``concentration[t, s]``.
 
 A strategy's mean error at a threshold, over runs, is
-``(1 - lost) (1 - zero) exp(log_mean + tau^2 / 2) + lost high / 2``; the comparison is about the
-differences of these means.
+``(1 - lost) (1 - zero) exp(log_mean + tau^2 / 2) + lost lost_where high``; the comparison is
+about the differences of these means.
 
 Priors, in the data's units and fixed before seeing them: ``log_mean ~ Normal(log typical, 2)``
 (`TYPICAL`: 10 deg, 1 mm; within a factor e^4 either way), ``concentration ~ Gamma(2, 0.5)``,
 ``zero ~ Beta(1, 1)``, ``lost ~ Beta(1, 4)`` (a fifth of runs lost a priori, any fraction
-possible) and ``tau ~ HalfNormal(1)`` (a run's factor on its errors, mostly within e^2).
+possible), ``lost_where ~ Beta(1, 1)`` and ``tau ~ HalfNormal(1)`` (a run's factor on its
+errors, mostly within e^2).
 
 `CANDIDATES` are this model and two that each drop one part: the lost component (a model of the
 bulk alone) and the run effect (unpaired). `compare_strategies` fits them all, compares them by
@@ -105,32 +108,40 @@ def highest_errors(classes: ClassSpace = ClassSpace()) -> dict:
             "position_error_mm": (classes.n_positions - 1) * classes.position_step_mm}  # fmt: skip
 
 
+LOST_CONCENTRATION = 2.0  # a lost run's error / high ~ Beta(2 w, 2 (1 - w)): uniform at w = 1/2
+
+
 class ErrorDistribution(dist.Distribution):
-    """A run's mean error: lost (Uniform(0, ``high``)) with probability ``lost``, else 0 with
-    probability ``zero`` or Gamma(``concentration``, ``rate``)."""
+    """A run's mean error: lost with probability ``lost`` (then anywhere in ``[0, high]``, about
+    ``where`` x ``high``: ``high`` Beta(2 ``where``, 2 (1 - ``where``)), as broad as a uniform),
+    else 0 with probability ``zero`` or Gamma(``concentration``, ``rate``)."""
 
     arg_constraints = {"zero": constraints.unit_interval, "lost": constraints.unit_interval,
+                       "where": constraints.open_interval(0.0, 1.0),
                        "concentration": constraints.positive, "rate": constraints.positive,
                        "high": constraints.positive}  # fmt: skip
     support = constraints.nonnegative
 
-    def __init__(self, zero, lost, concentration, rate, high, *, validate_args=None):
+    def __init__(self, zero, lost, where, concentration, rate, high, *, validate_args=None):
         # kept unbroadcast: the per-strategy terms are computed once, not once a run
-        self.zero, self.lost, self.concentration, self.rate, self.high = (
-            jnp.asarray(x, jnp.result_type(float)) for x in (zero, lost, concentration, rate, high)
+        args = (zero, lost, where, concentration, rate, high)
+        self.zero, self.lost, self.where, self.concentration, self.rate, self.high = (
+            jnp.asarray(x, jnp.result_type(float)) for x in args
         )
-        shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in
-                                       (zero, lost, concentration, rate, high)))  # fmt: skip
-        super().__init__(shape, validate_args=validate_args)
+        super().__init__(jnp.broadcast_shapes(*(jnp.shape(x) for x in args)),
+                         validate_args=validate_args)  # fmt: skip
+
+    def _lost(self) -> dist.Beta:
+        return dist.Beta(LOST_CONCENTRATION * self.where, LOST_CONCENTRATION * (1 - self.where))
 
     def sample(self, key, sample_shape=()):
-        k_gamma, k_uniform, k_which = jax.random.split(key, 3)
+        k_gamma, k_lost, k_which = jax.random.split(key, 3)
         shape = sample_shape + self.batch_shape
         gamma = jax.random.gamma(k_gamma, self.concentration, shape) / self.rate
-        uniform = jax.random.uniform(k_uniform, shape) * self.high
+        lost = self._lost().expand(shape).sample(k_lost) * self.high
         u = jax.random.uniform(k_which, shape)
         kept = jnp.where(u < self.zero * (1 - self.lost), 0.0, gamma)
-        return jnp.where(u >= 1 - self.lost, uniform, kept)
+        return jnp.where(u >= 1 - self.lost, lost, kept)
 
     def log_prob(self, value):
         positive = value > 0
@@ -139,20 +150,24 @@ class ErrorDistribution(dist.Distribution):
         gamma = k * jnp.log(rate) - jax.scipy.special.gammaln(k) + (k - 1) * jnp.log(y) - rate * y
         log_kept = jnp.log1p(-self.lost)
         found = log_kept + jnp.log1p(-self.zero) + gamma
-        lost = jnp.where(y <= self.high, jnp.log(self.lost) - jnp.log(self.high), -jnp.inf)
+        x = jnp.clip(y / self.high, 1e-6, 1 - 1e-6)  # a Beta density may be infinite at the ends
+        lost = jnp.where(y <= self.high,
+                         jnp.log(self.lost) + self._lost().log_prob(x) - jnp.log(self.high),
+                         -jnp.inf)  # fmt: skip
         return jnp.where(positive, jnp.logaddexp(found, lost), log_kept + jnp.log(self.zero))
 
     @property
     def mean(self):
         return ((1 - self.lost) * (1 - self.zero) * self.concentration / self.rate
-                + self.lost * self.high / 2)  # fmt: skip
+                + self.lost * self.where * self.high)  # fmt: skip
 
 
 def _observation(params, high, u, candidate: Candidate) -> ErrorDistribution:
     """The distribution of ``y[t, r, s]`` given the parameters and run effects ``u[t, r, 1]``."""
     mean = jnp.exp(params["log_mean"] + u)
     lost = params["lost"] if candidate.lost else jnp.zeros_like(params["zero"])
-    return ErrorDistribution(params["zero"], lost, params["concentration"],
+    where = params["lost_where"] if candidate.lost else jnp.full_like(params["zero"], 0.5)
+    return ErrorDistribution(params["zero"], lost, where, params["concentration"],
                              params["concentration"] / mean, high)  # fmt: skip
 
 
@@ -171,15 +186,16 @@ def error_model(y=None, *, shape, high: float, typical: float, candidate: Candid
         }
         if candidate.lost:
             params["lost"] = numpyro.sample("lost", dist.Beta(1.0, 4.0))
+            params["lost_where"] = numpyro.sample("lost_where", dist.Beta(1.0, 1.0))
     tau, u = 0.0, 0.0
     if candidate.paired:
         with thresholds:
             tau = params["tau"] = numpyro.sample("tau", dist.HalfNormal(1.0))
             with runs:
                 u = tau * numpyro.sample("z", dist.Normal(0.0, 1.0))
-    lost = params.get("lost", 0.0)
+    lost, where = params.get("lost", 0.0), params.get("lost_where", 0.0)
     found = (1 - lost) * (1 - params["zero"]) * jnp.exp(params["log_mean"] + tau**2 / 2)
-    numpyro.deterministic("mean", (found + lost * high / 2)[:, 0, :])
+    numpyro.deterministic("mean", (found + lost * where * high)[:, 0, :])
     with thresholds, runs, strategies:
         numpyro.sample("y", _observation(params, high, u, candidate), obs=y)
 

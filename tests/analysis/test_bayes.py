@@ -2,7 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import integrate
+from scipy import integrate, stats
 
 from palpate.analysis.bayes import (
     CANDIDATES,
@@ -20,14 +20,17 @@ FACTORS, LOST = [1.0, 2.0], 0.05
 
 
 def test_the_error_distribution_is_normalised_and_has_its_mean():
-    d = ErrorDistribution(zero=0.2, lost=0.1, concentration=3.0, rate=0.5, high=HIGH)
-    density = lambda y: float(jnp.exp(d.log_prob(jnp.float32(y))))  # noqa: E731
-    mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0], limit=200)[0]
-    assert mass + float(jnp.exp(d.log_prob(0.0))) == pytest.approx(1.0, abs=1e-4)
-    draws = d.sample(jax.random.PRNGKey(0), (200_000,))
-    assert float(draws.mean()) == pytest.approx(float(d.mean), rel=0.01)
-    assert float((draws == 0).mean()) == pytest.approx(0.9 * 0.2, abs=0.005)
-    assert float((draws > 40).mean()) == pytest.approx(0.1 * 140 / HIGH, abs=0.005)  # lost
+    for where in (0.5, 0.7):  # lost runs uniform, and lost mostly far out
+        d = ErrorDistribution(zero=0.2, lost=0.1, where=where, concentration=3.0, rate=0.5,
+                              high=HIGH)  # fmt: skip
+        density = lambda y, d=d: float(jnp.exp(d.log_prob(jnp.float32(y))))  # noqa: E731
+        mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0, 170.0], limit=400)[0]
+        assert mass + float(jnp.exp(d.log_prob(0.0))) == pytest.approx(1.0, abs=1e-3)
+        draws = d.sample(jax.random.PRNGKey(0), (1_000_000,))
+        assert float(draws.mean()) == pytest.approx(float(d.mean), rel=0.01)
+        assert float((draws == 0).mean()) == pytest.approx(0.9 * 0.2, abs=0.005)
+        far = stats.beta(2 * where, 2 * (1 - where)).sf(40 / HIGH)  # the gamma stays below 40
+        assert float((draws > 40).mean()) == pytest.approx(0.1 * far, abs=0.005)
 
 
 def test_the_run_likelihood_integrates_the_run_effect_out():
@@ -38,6 +41,7 @@ def test_the_run_likelihood_integrates_the_run_effect_out():
     samples = {"log_mean": jnp.asarray(rng.normal(2.0, 0.2, (n, 2, 1, 3))),
                "concentration": jnp.asarray(rng.uniform(2, 5, (n, 2, 1, 3))),
                "zero": jnp.full((n, 2, 1, 3), 0.05), "lost": jnp.full((n, 2, 1, 3), 0.05),
+               "lost_where": jnp.full((n, 2, 1, 3), 0.7),
                "tau": jnp.asarray(rng.uniform(0.2, 0.6, (n, 2, 1, 1))),
                "z": jnp.asarray(rng.normal(0, 1, (n, 2, 4, 1)))}  # fmt: skip
     candidate = Candidate(paired=True, lost=True)
