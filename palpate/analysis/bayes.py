@@ -190,7 +190,7 @@ def error_model(y=None, *, shape, high: float, typical: float, candidate: Candid
     tau, u = 0.0, 0.0
     if candidate.paired:
         with thresholds:
-            tau = params["tau"] = numpyro.sample("tau", dist.HalfNormal(1.0))
+            tau = numpyro.sample("tau", dist.HalfNormal(1.0))
             with runs:
                 u = tau * numpyro.sample("z", dist.Normal(0.0, 1.0))
     lost, where = params.get("lost", 0.0), params.get("lost_where", 0.0)
@@ -331,13 +331,14 @@ class Comparison(NamedTuple):
         loo: ``az.compare`` of the candidates (leave one run out).
         fits: each candidate's InferenceData (posterior ``mean`` ``[threshold, strategy]``).
         ppc: the chosen model's `posterior_predictive_check`.
-        diagnostics: r_hat and bulk and tail ESS of the chosen model's means.
+        diagnostics: r_hat and bulk and tail ESS of the chosen model's means, and whether
+            they pass (``converged``: r_hat < 1.01, bulk and tail ESS >= 400).
         differences: a row per pair and threshold: the posterior mean of ``difference`` (``a``
             minus ``b``), its HDI, the ROPE half-width, ``p_rope`` (the mass inside it),
             ``p_lower`` (that ``a``'s mean error is the smaller), ``ppc_passes`` and
-            ``converged`` (both strategies' checks there: r_hat < 1.01, bulk and tail ESS
-            >= 400) and ``verdict``: "a lower" / "b lower" (the HDI outside the ROPE),
-            "equivalent" (inside it), "undecided", or "no verdict: ..." where a check fails.
+            ``converged`` (both strategies' checks there) and ``verdict``: "a lower" /
+            "b lower" (the HDI outside the ROPE), "equivalent" (inside it), "undecided", or
+            "no verdict: ..." where a check fails.
     """
 
     chosen: str
@@ -387,8 +388,9 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
                                          names=["threshold", "strategy"]),
         columns=["r_hat", "ess_bulk", "ess_tail"],
     )  # fmt: skip
-    converged = ((diagnostics.r_hat < 1.01) & (diagnostics.ess_bulk >= 400)
-                 & (diagnostics.ess_tail >= 400))  # fmt: skip
+    diagnostics["converged"] = ((diagnostics.r_hat < 1.01) & (diagnostics.ess_bulk >= 400)
+                                & (diagnostics.ess_tail >= 400))  # fmt: skip
+    converged = diagnostics.converged
     rows = []
     for a, b in itertools.combinations(names, 2):
         difference = posterior["mean"].sel(strategy=a) - posterior["mean"].sel(strategy=b)

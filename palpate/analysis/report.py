@@ -1,5 +1,6 @@
-"""The report of an experiment: figures, the paper's tables, the tests it lacks, the Bayesian
-comparison and a manifest, under one directory with an ``index.md`` that links them all."""
+"""The report of an experiment: figures, the paper's tables and tests, comparisons paired by
+run, the Bayesian comparison and a manifest, under one directory with an ``index.md`` that
+links them all."""
 
 from __future__ import annotations
 
@@ -255,8 +256,7 @@ def _bayesian(w: _Writer, results: xr.Dataset, key, progress: bool, bayes_runs) 
              plot_ppc({v: f.ppc for v, f in fits.items()}, LABELS))  # fmt: skip
     for value, fit in fits.items():
         divergences = int(fit.fits[fit.chosen].sample_stats.diverging.sum())
-        converged = ((fit.diagnostics.r_hat < 1.01) & (fit.diagnostics.ess_bulk >= 400)
-                     & (fit.diagnostics.ess_tail >= 400))  # fmt: skip
+        converged = fit.diagnostics.converged
         note = (f"Checks of the chosen model: the posterior predictive check passes at "
                 f"{int(fit.ppc.passes.sum())} of {len(fit.ppc)} strategy-thresholds, the "
                 f"sampler converged (r_hat < 1.01, ESS >= 400) at {int(converged.sum())} of "

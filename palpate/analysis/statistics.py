@@ -306,7 +306,8 @@ def run_means(results: xr.Dataset, value: str, strategies=None) -> xr.DataArray:
     order = [k for k in words[names[0]] if k in shared]
     if not order:
         raise ValueError(f"strategies {names} share no run key: their runs are not paired")
-    columns = [means.sel(strategy=name).isel(run=[words[name].index(k) for k in order])
+    where = {name: {k: i for i, k in enumerate(w)} for name, w in words.items()}
+    columns = [means.sel(strategy=name).isel(run=[where[name][k] for k in order])
                .assign_coords(run=np.arange(len(order))) for name in names]  # fmt: skip
     return xr.concat(columns, "strategy")
 

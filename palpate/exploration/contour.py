@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from palpate.exploration.objects import EdgePose
-from palpate.inference.filtering import filter_step, map_estimate
+from palpate.inference.filtering import extend_belief, filter_step, fold_belief, map_estimate
 from palpate.models.classes import ClassSpace
 
 __all__ = [
@@ -67,7 +67,7 @@ def _unit(angle_deg):
     return jnp.stack([jnp.cos(a), jnp.sin(a)])
 
 
-START_SPREAD_MM = 5.280948117528585
+START_SPREAD_MM = 4.434047577735392
 
 
 def start_position(key, contour, spread_mm: float = START_SPREAD_MM):
@@ -86,17 +86,24 @@ def perception_step(log_belief, belief, move, xy, log_lik, threshold, *, classes
                     u_fix: int):  # fmt: skip
     """One tap of active perception: the filter (shift by the last ``move``, then Bayes with
     ``log_lik``), the decision rule (Eq. 8) and the next move (Eq. 9-10), ``u_fix -`` the most
-    probable position class along the estimated normal, none once decided.
+    probable position along the estimated normal (past the band's ends too), none once decided.
+
+    Args:
+        log_belief, belief: the tracked belief (`palpate.inference.extend_belief`),
+            ``[n_angles * n_tracked]``.
+        move: the move made since the last tap (position classes); xy: where the tap was,
+            ``[2]``; log_lik: the tap's ``[n_classes]``.
 
     Returns:
-        ``(log_belief, belief, move, xy, crossed)``: the posterior (log and probabilities), the
-        move in position classes, the position to tap next, whether the threshold was crossed.
+        ``(log_belief, belief, move, xy, crossed)``: the tracked posterior (log and
+        probabilities), the move, the position to tap next, whether the threshold was crossed.
     """
     log_belief, belief, position_probs, angle_probs = filter_step(
         log_belief, belief, move, log_lik, classes
     )
     crossed = angle_probs.max() > threshold  # Eq. 8
-    angle, position = jnp.argmax(angle_probs), jnp.argmax(position_probs)  # Eq. 8-9
+    angle = jnp.argmax(angle_probs)  # Eq. 8-9
+    position = jnp.argmax(position_probs) - classes.margin
     move = jnp.where(crossed, 0, u_fix - position)  # Eq. 10
     xy = xy + move * classes.position_step_mm * _unit(angle * classes.angle_step_deg)
     return log_belief, belief, move, xy, crossed
@@ -122,7 +129,8 @@ def _perceive(key, threshold, log_prior, xy, *, pose_at, observe, classes: Class
     threshold is crossed or ``max_taps``.
 
     Returns:
-        ``(taps, log_posterior, xy, crossed, pose)`` at the last tap.
+        ``(taps, log_posterior, xy, crossed, pose)`` at the last tap, the posterior over the
+        classes (`palpate.inference.fold_belief`).
     """
 
     def tap_step(state):
@@ -138,9 +146,9 @@ def _perceive(key, threshold, log_prior, xy, *, pose_at, observe, classes: Class
         t, *_, crossed, _ = state
         return (t < max_taps) & ~crossed
 
-    init = (0, log_prior, jnp.exp(log_prior), xy, 0, False, pose_at(xy))
+    init = (0, *extend_belief(log_prior, classes), xy, 0, False, pose_at(xy))
     taps, log_posterior, _, xy, _, crossed, pose = jax.lax.while_loop(running, tap_step, init)
-    return taps, log_posterior, xy, crossed, pose
+    return taps, fold_belief(log_posterior, classes), xy, crossed, pose
 
 
 def _decisions(key, threshold, targets, start, *, pose_of, next_xy, strategy,

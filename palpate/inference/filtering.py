@@ -1,8 +1,10 @@
 """Exact recursive Bayesian filtering over the classes (Eq. 1, 5-9), in log space.
 
 Pure jitted functions, batched over any leading dims. A belief is a normalised log-probability
-``[..., n_classes]`` over angle-major class indices (see `palpate.models.ClassSpace`). Working
-in log space, no number of taps underflows.
+``[..., n_classes]`` over angle-major class indices (see `palpate.models.ClassSpace`). Within a
+decision the sensor moves, and the filter's belief is over the *tracked* positions: the band and
+a margin past either end (`extend_belief`, `fold_belief`), so a sensor moved off the band is
+tracked where it went. Working in log space, no number of taps underflows.
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ __all__ = [
     "Decision",
     "angle_marginal",
     "decide",
+    "extend_belief",
     "filter_step",
+    "fold_belief",
     "log_angle_marginal",
     "map_estimate",
     "marginals",
@@ -78,17 +82,52 @@ def map_estimate(log_belief, classes: ClassSpace = ClassSpace()):
     return jnp.argmax(angle, axis=-1), jnp.argmax(position, axis=-1)
 
 
+def _tracked(x, classes: ClassSpace):
+    return x.reshape(*x.shape[:-1], classes.n_angles, classes.n_tracked)
+
+
+@partial(jax.jit, static_argnames="classes")
+def extend_belief(log_belief, classes: ClassSpace = ClassSpace()):
+    """A belief over the classes as one over the tracked positions, the band and
+    ``classes.margin`` positions past either end (none of it there yet).
+
+    Args:
+        log_belief: normalised ``[..., n_classes]``.
+
+    Returns:
+        the tracked belief ``[..., n_angles * n_tracked]``, as log and as probabilities.
+    """
+    m = classes.margin
+    grid = _grid(log_belief, classes)
+    grid = jnp.pad(grid, [(0, 0)] * (grid.ndim - 1) + [(m, m)], constant_values=-jnp.inf)
+    tracked = grid.reshape(*log_belief.shape[:-1], -1)
+    return tracked, jnp.exp(tracked)
+
+
+@partial(jax.jit, static_argnames="classes")
+def fold_belief(log_tracked, classes: ClassSpace = ClassSpace()):
+    """A tracked belief ``[..., n_angles * n_tracked]`` over the classes ``[..., n_classes]``:
+    a position past either end of the band counts as the end's class, which is what the sensor
+    perceives there."""
+    k = classes.n_positions
+    band = np.clip(np.arange(classes.n_tracked) - classes.margin, 0, k - 1)
+    log_fold = np.where(band[:, None] == np.arange(k), 0.0, -np.inf)  # [n_tracked, k]
+    folded = logsumexp(_tracked(log_tracked, classes)[..., None] + log_fold, axis=-2)
+    return folded.reshape(*log_tracked.shape[:-1], classes.n_classes)
+
+
 @partial(jax.jit, static_argnames="classes")
 def shift_positions(log_belief, move, classes: ClassSpace = ClassSpace()):
     """The transition between taps: the sensor moved ``move`` position classes along the edge
     normal, so each class's position shifts by ``move`` (a deterministic hidden-Markov step).
 
-    Belief shifted past either end of the band piles up in the end class: the band's ends are
-    air and flat surface, whose taps are alike whatever the position, and environments clamp
-    poses to the band.
+    Beliefs are over the tracked positions (`extend_belief`), so a sensor moved past an end of
+    the band and back returns where it was. Only belief shifted past the margin piles up in the
+    last tracked position: with the default margin, half the band, that takes moves the policy
+    of Eq. 10 makes only when lost.
 
     Args:
-        log_belief: normalised ``[..., n_classes]``.
+        log_belief: normalised ``[..., n_angles * n_tracked]``.
         move: integer moves ``[...]`` (broadcast against the belief's leading dims).
     """
     return _shift(log_belief, jnp.exp(log_belief), move, classes)
@@ -96,16 +135,16 @@ def shift_positions(log_belief, move, classes: ClassSpace = ClassSpace()):
 
 def _shift(log_belief, belief, move, classes: ClassSpace):
     """`shift_positions` given the belief both as log and as probabilities (the filter has both:
-    the piles at the band's ends are sums of probabilities, so no further exponentials)."""
-    k = classes.n_positions
-    log_grid, grid = _grid(log_belief, classes), _grid(belief, classes)  # [..., angle, position]
+    the piles at the ends are sums of probabilities, so no further exponentials)."""
+    k = classes.n_tracked
+    log_grid, grid = _tracked(log_belief, classes), _tracked(belief, classes)
     m = jnp.asarray(move, jnp.int32)[..., None, None]
     source = jnp.arange(k) - m
     index = jnp.broadcast_to(jnp.clip(source, 0, k - 1), log_grid.shape)
     moved = jnp.where((source >= 0) & (source < k), jnp.take_along_axis(log_grid, index, -1),
                       -jnp.inf)  # fmt: skip
     position = jnp.arange(k)
-    # masks [..., position, 2] selecting what lands on the first and on the last class
+    # masks [..., position, 2] selecting what lands on the first and on the last position
     m = m[..., 0, :]
     ends = jnp.stack(jnp.broadcast_arrays(position <= -m, position >= k - 1 - m), -1)
     piles = jnp.log(jnp.einsum("...ak,...ke->...ae", grid, ends.astype(grid.dtype)))
@@ -119,16 +158,25 @@ def filter_step(log_belief, belief, move, log_lik, classes: ClassSpace):
     Takes and returns the belief both as log and as probabilities, so one exponential per class
     serves the normalisation, both marginals and the next shift.
 
+    Args:
+        log_belief, belief: the tracked belief before the move, ``[..., n_angles * n_tracked]``.
+        move: integer ``[...]``, position classes moved since the last tap.
+        log_lik: the tap's ``log P(z | c)`` over the classes, ``[..., n_classes]``; past either
+            end of the band a tap is the end's.
+
     Returns:
-        ``(log_posterior, posterior, position_marginal [..., n_positions],
+        ``(log_posterior, posterior, position_marginal [..., n_tracked],
         angle_marginal [..., n_angles])``.
     """
-    joint = _shift(log_belief, belief, move, classes) + log_lik
+    m = classes.margin
+    lik = _grid(log_lik, classes)
+    lik = jnp.pad(lik, [(0, 0)] * (lik.ndim - 1) + [(m, m)], mode="edge")
+    joint = _shift(log_belief, belief, move, classes) + lik.reshape(log_belief.shape)
     peak = jnp.max(joint, axis=-1, keepdims=True)
     scaled = jnp.exp(joint - peak)
     total = scaled.sum(-1, keepdims=True)
     posterior = scaled / total
-    grid = _grid(posterior, classes)
+    grid = _tracked(posterior, classes)
     return joint - peak - jnp.log(total), posterior, grid.sum(-2), grid.sum(-1)
 
 
@@ -162,7 +210,8 @@ def decide(log_prior, log_liks, threshold, *, max_taps=None, moves=None,
             (one episode per threshold, in one call).
         max_taps: the cap on taps (default: all of ``log_liks``).
         moves: integer ``[..., n_taps]``; ``moves[..., t]`` position classes moved just before tap
-            ``t`` (see `shift_positions`). None: the sensor stays put.
+            ``t`` (see `shift_positions`; the filter tracks positions past the band's ends).
+            None: the sensor stays put.
         classes: the class space of the beliefs.
 
     Returns:
@@ -222,8 +271,10 @@ def _decide(log_prior, log_liks, threshold, moves, *, max_taps, classes):
         t, _, _, done, _ = state
         return (t < max_taps) & ~jnp.all(done)
 
-    log_prior = jnp.broadcast_to(log_prior, (*batch, classes.n_classes))
-    init = (0, log_prior, jnp.exp(log_prior), jnp.zeros(batch, bool), jnp.zeros(batch, jnp.int32))
+    log_prior, prior = extend_belief(jnp.broadcast_to(log_prior, (*batch, classes.n_classes)),
+                                     classes)  # fmt: skip
+    init = (0, log_prior, prior, jnp.zeros(batch, bool), jnp.zeros(batch, jnp.int32))
     _, log_belief, _, done, used = jax.lax.while_loop(running, step, init)
+    log_belief = fold_belief(log_belief, classes)
     angle, position = map_estimate(log_belief, classes)
     return Decision(used, done, angle, position, log_belief)

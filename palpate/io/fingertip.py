@@ -81,16 +81,16 @@ class FingertipParams(NamedTuple):
     gui_to_mm: float = 2.7 / 15.3
     taxel_radius_mm: float = 2.0
     tip_radius_mm: float = 16.0
-    foam_spread_mm: float = 1.2
+    foam_spread_mm: float = 1.146281014616444
     quadrature_mm: float = 0.5
-    depth_mm: float = 1.0171962350511228
-    depth_sd_mm: float = 0.014082628585217907
-    placement_sd_mm: float = 0.005586377696649808
+    depth_mm: float = 1.2313801187222178
+    depth_sd_mm: float = 0.03062111526670329
+    placement_sd_mm: float = 0.0176901329856106
     rate_hz: float = 50.0
     n_samples: int = 100
     rest_s: float = 0.2
-    press_s: float = 0.2469581252147343
-    hold_s: float = 1.4042058298822706
+    press_s: float = 0.19280349830316862
+    hold_s: float = 1.2811679116981711
     onset_sd_s: float = 0.02
     full_scale_counts: float = 170.0
     saturation_mm: float = 0.6
@@ -100,11 +100,11 @@ class FingertipParams(NamedTuple):
     rest_counts: tuple[float, ...] = (
         244.0, 241.0, 243.0, 238.0, 245.0, 240.0, 244.0, 236.0, 242.0, 239.0, 244.0, 237.0,
     )  # fmt: skip
-    baseline_sd_counts: float = 0.4608096262437289
-    noise_sd_counts: float = 0.4550932029400484
-    session_rest_sd_counts: float = 1.153319588245561
-    session_gain_sd: float = 0.00441562239133975
-    session_placement_sd_mm: float = 0.007848743755951626
+    baseline_sd_counts: float = 0.7391160939590151
+    noise_sd_counts: float = 0.3708271534657753
+    session_rest_sd_counts: float = 0.5537019289786662
+    session_gain_sd: float = 0.0035156350734213393
+    session_placement_sd_mm: float = 0.012942695085258518
 
     @property
     def n_taxels(self) -> int:

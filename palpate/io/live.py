@@ -23,7 +23,7 @@ import xarray as xr
 
 from palpate.exploration.contour import following_defaults, perception_step, tangent_step
 from palpate.exploration.objects import Circle
-from palpate.inference.filtering import map_estimate
+from palpate.inference.filtering import extend_belief, fold_belief, map_estimate
 from palpate.io.can import SkinId, decode_frames
 from palpate.io.datasets import load, save
 from palpate.io.protocols import Workspace
@@ -92,14 +92,20 @@ class LivePerception:
             return perception_step(log_belief, belief, move, xy, log_lik, threshold,
                                    classes=classes, u_fix=self.u_fix)  # fmt: skip
 
+        def prior(state):
+            log_prior, state = strategy.prior(state, classes)
+            return extend_belief(log_prior, classes), state
+
         def conclude(state, log_posterior, xy):
-            decision, state, adaptation = strategy.conclude(state, log_posterior, classes)
+            decision, state, adaptation = strategy.conclude(
+                state, fold_belief(log_posterior, classes), classes
+            )
             angle, position = map_estimate(decision, classes)
             return state, adaptation, angle, position, tangent_step(xy, angle, self.step_mm,
                                                                     classes)  # fmt: skip
 
         self.init = lambda: strategy.init(classes)
-        self.prior = jax.jit(lambda state: strategy.prior(state, classes))
+        self.prior = jax.jit(prior)
         self.tap = jax.jit(tap)
         self.conclude = jax.jit(conclude)
 
@@ -109,9 +115,9 @@ class LivePerception:
         state, xy = self.init(), jnp.zeros(2, jnp.float32)
         tap = np.full((N_SAMPLES, N_TAXELS), 240, np.uint8)
         for _ in range(2):
-            log_prior, state = self.prior(state)
-            log_belief, *_ = self.tap(self.params, log_prior, jnp.exp(log_prior), np.int32(0),
-                                      xy, tap, self.threshold)  # fmt: skip
+            (log_belief, belief), state = self.prior(state)
+            log_belief, *_ = self.tap(self.params, log_belief, belief, np.int32(0), xy, tap,
+                                      self.threshold)  # fmt: skip
             state, *_ = jax.block_until_ready(self.conclude(state, log_belief, xy))
 
 
@@ -133,8 +139,8 @@ def run_live(platform, perception: LivePerception, *, n_decisions: int, session=
     p, sensor = perception, getattr(platform, "sensor", None)
     state, decisions = p.init(), []
     for index in range(n_decisions):
-        log_prior, state = p.prior(state)
-        log_belief, belief, move = log_prior, jnp.exp(log_prior), np.int32(0)
+        (log_belief, belief), state = p.prior(state)
+        move = np.int32(0)
         xy = jnp.asarray(platform.position(), jnp.float32)
         for taps in range(1, p.max_taps + 1):
             tap, at = platform.tap(), np.asarray(xy)

@@ -51,13 +51,13 @@ def enumerate_log_joint(model, *args, **kwargs) -> jnp.ndarray:
 def enumerate_posterior(likelihood, params, taps, *, moves=None, **model_kwargs) -> jnp.ndarray:
     """Normalised log posterior ``[n_classes]`` of ``likelihood.model`` given taps
     ``[n_taps, 100, 12]``, by exact enumeration, over the class at the last tap (the frame the
-    filter's belief is in): each initial class is carried through the moves."""
+    filter's belief is in): each initial class is carried through the moves, and a position past
+    an end of the band counts as the end's class (`palpate.inference.fold_belief`)."""
     classes = model_kwargs.get("classes", ClassSpace())
     log_joint = enumerate_log_joint(likelihood.model, params, taps, moves=moves, **model_kwargs)
     log_joint = np.asarray(log_joint).reshape(classes.n_angles, classes.n_positions)
-    final = np.arange(classes.n_positions)
-    for move in np.zeros(1, int) if moves is None else np.asarray(moves):
-        final = np.clip(final + move, 0, classes.n_positions - 1)
+    total = 0 if moves is None else int(np.sum(moves))
+    final = np.clip(np.arange(classes.n_positions) + total, 0, classes.n_positions - 1)
     carried = np.full_like(log_joint, -np.inf)
     for start, end in enumerate(final):
         carried[:, end] = np.logaddexp(carried[:, end], log_joint[:, start])

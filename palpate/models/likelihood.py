@@ -157,8 +157,8 @@ class TapLikelihood(abc.ABC):
         """Draw a class from the hierarchy, then observe taps ``[n_taps, 100, 12]`` of it.
 
         Between taps the sensor moves: ``moves[t]`` position classes just before tap ``t``
-        (zeros if None), each move clamped to the band, as the environments clamp the sensor's
-        pose (past its ends the band looks like its ends: air, or the flat surface). The latent
+        (zeros if None). A sensor moved past an end of the band is there, and its taps are the
+        end's (air, or the flat surface), as the environments serve them. The latent
         ``position`` is the position of the first tap.
         """
         self.check_classes(params, classes)
@@ -170,8 +170,9 @@ class TapLikelihood(abc.ABC):
         angle, position = classes.hierarchy(angle_probs, position_probs)
         positions = []
         for move in moves:  # a deterministic walk of the position, tap by tap
-            position = jnp.clip(position + move, 0, classes.n_positions - 1)
-            positions.append(jnp.atleast_2d(position))  # enumerated: [..., 1, 1] already
+            position = position + move
+            seen = jnp.clip(position, 0, classes.n_positions - 1)
+            positions.append(jnp.atleast_2d(seen))  # enumerated: [..., 1, 1] already
         positions = jnp.concatenate(positions, axis=-2)  # [..., n_taps, 1]: the tap plate's dim
         obs = None if taps is None else self.observation(params, taps)
         with numpyro.plate("tap", n_taps, dim=-2), numpyro.plate("sample", N_SAMPLES, dim=-1):

@@ -76,6 +76,7 @@ def test_the_bayesian_interval_covers_the_known_difference(comparison):
     assert d.ppc_passes.all() and d.converged.all()
     # convergence is judged on unrounded diagnostics (az.summary rounds r_hat to 0.01)
     assert (fit.diagnostics.r_hat * 100 % 1 != 0).any() and (fit.diagnostics.r_hat < 1.01).all()
+    assert fit.diagnostics.converged.all()
     assert d.verdict.iloc[1] == "a lower"  # the HDI is below the ROPE
     assert d.verdict.iloc[0] in ("undecided", "equivalent")
 

@@ -10,6 +10,8 @@ from scipy.special import logsumexp
 from palpate.inference import (
     angle_marginal,
     decide,
+    extend_belief,
+    fold_belief,
     map_estimate,
     marginals,
     shift_positions,
@@ -21,30 +23,55 @@ SPACE = ClassSpace()
 SMALL = ClassSpace(n_angles=5, n_positions=4, position_step_mm=4.5, steps_per_position=1)
 
 
-def random_belief(rng, shape=(), classes=SPACE):
-    return np.log(rng.dirichlet(np.ones(classes.n_classes), size=shape)).astype(np.float32)
+def random_belief(rng, shape=(), classes=SPACE, size=None):
+    size = classes.n_classes if size is None else size
+    return np.log(rng.dirichlet(np.ones(size), size=shape)).astype(np.float32)
+
+
+def random_tracked(rng, shape=(), classes=SPACE):
+    return random_belief(rng, shape, classes, classes.n_angles * classes.n_tracked)
 
 
 def brute_force_shift(probs, move, classes):
-    """Probability moved class by class."""
-    out = np.zeros((classes.n_angles, classes.n_positions))
-    grid = np.asarray(probs).reshape(classes.n_angles, classes.n_positions)
+    """Tracked probability moved position by position (piling up past the margin)."""
+    k = classes.n_tracked
+    out = np.zeros((classes.n_angles, k))
+    grid = np.asarray(probs).reshape(classes.n_angles, k)
     for a in range(classes.n_angles):
-        for k in range(classes.n_positions):
-            out[a, min(max(k + move, 0), classes.n_positions - 1)] += grid[a, k]
+        for j in range(k):
+            out[a, min(max(j + move, 0), k - 1)] += grid[a, j]
+    return out.ravel()
+
+
+def brute_force_extend(probs, classes):
+    grid = np.asarray(probs).reshape(classes.n_angles, classes.n_positions)
+    out = np.zeros((classes.n_angles, classes.n_tracked))
+    out[:, classes.margin : classes.margin + classes.n_positions] = grid
+    return out.ravel()
+
+
+def brute_force_fold(probs, classes):
+    """A tracked position past an end of the band counts as the end's class."""
+    grid = np.asarray(probs).reshape(classes.n_angles, classes.n_tracked)
+    out = np.zeros((classes.n_angles, classes.n_positions))
+    for j in range(classes.n_tracked):
+        out[:, min(max(j - classes.margin, 0), classes.n_positions - 1)] += grid[:, j]
     return out.ravel()
 
 
 def brute_force_episode(log_prior, log_liks, moves, threshold, classes):
-    """Eq. 1 and 8 tap by tap: (taps used, decided, posterior)."""
-    belief = np.exp(log_prior)
+    """Eq. 1 and 8 tap by tap over the tracked positions, a tap past the band's ends seen as
+    the end's: (taps used, decided, posterior over the classes)."""
+    belief = brute_force_extend(np.exp(log_prior), classes)
+    seen = np.clip(np.arange(classes.n_tracked) - classes.margin, 0, classes.n_positions - 1)
     for t in range(len(log_liks)):
         belief = brute_force_shift(belief, int(moves[t]), classes)
-        belief = belief * np.exp(log_liks[t])
+        lik = np.exp(log_liks[t]).reshape(classes.n_angles, classes.n_positions)[:, seen]
+        belief = belief * lik.ravel()
         belief = belief / belief.sum()
         if belief.reshape(classes.n_angles, -1).sum(-1).max() > threshold:
-            return t + 1, True, belief
-    return len(log_liks), False, belief
+            return t + 1, True, brute_force_fold(belief, classes)
+    return len(log_liks), False, brute_force_fold(belief, classes)
 
 
 def test_update_is_bayes_rule_normalised_by_the_evidence():
@@ -71,9 +98,9 @@ def test_marginals_and_map():
 
 
 @settings(max_examples=40, deadline=None)
-@given(move=st.integers(-25, 25), seed=st.integers(0, 2**16))
+@given(move=st.integers(-40, 40), seed=st.integers(0, 2**16))
 def test_shift_matches_brute_force(move, seed):
-    belief = random_belief(np.random.default_rng(seed))
+    belief = random_tracked(np.random.default_rng(seed))
     shifted = np.exp(shift_positions(belief, move))
     np.testing.assert_allclose(shifted, brute_force_shift(np.exp(belief), move, SPACE), atol=1e-6)
     np.testing.assert_allclose(shifted.sum(), 1.0, rtol=1e-5)  # nothing is lost at the ends
@@ -81,29 +108,44 @@ def test_shift_matches_brute_force(move, seed):
 
 def test_shift_is_batched_over_moves():
     rng = np.random.default_rng(2)
-    belief, moves = random_belief(rng, (4,), SMALL), np.array([-5, -1, 0, 3])
+    belief, moves = random_tracked(rng, (4,), SMALL), np.array([-5, -1, 0, 3])
     shifted = np.exp(shift_positions(belief, moves, SMALL))
     for i, m in enumerate(moves):
         np.testing.assert_allclose(shifted[i], brute_force_shift(np.exp(belief[i]), m, SMALL),
                                    atol=1e-6)  # fmt: skip
 
 
-def test_shift_then_update_equals_a_filter_that_saw_the_true_positions():
-    """Tap 1 at the initial position, a move, tap 2: the filter with the transition agrees with a
-    filter over the initial class that knows tap 2 was taken ``move`` classes further along."""
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**16))
+def test_extend_then_fold_is_the_identity(seed):
+    belief = random_belief(np.random.default_rng(seed), (3,))
+    tracked, probs = extend_belief(belief)
+    np.testing.assert_allclose(np.exp(tracked), probs, atol=1e-7)
+    np.testing.assert_allclose(np.exp(fold_belief(tracked)), np.exp(belief), atol=1e-6)
+    spread = random_tracked(np.random.default_rng(seed))  # mass past the ends too
+    np.testing.assert_allclose(np.exp(fold_belief(spread)),
+                               brute_force_fold(np.exp(spread), SPACE), atol=1e-6)  # fmt: skip
+
+
+def test_a_sensor_moved_off_the_band_and_back_is_where_the_filter_says():
+    """Tap 1 at the initial position, a move, tap 2, a move back, tap 3: the filter agrees with a
+    filter over the initial class that knows where each tap was (seen as the band's end past
+    it), for moves past either end within the margin; the end's class alone (the band clamped at
+    every move) would put the sensor back too far."""
     rng = np.random.default_rng(3)
     k = SPACE.n_positions
     prior = np.full(SPACE.n_classes, -np.log(SPACE.n_classes), np.float32)
-    log_liks = rng.normal(scale=2.0, size=(2, SPACE.n_classes)).astype(np.float32)
-    for move in (-20, -3, 0, 2, 7):
-        filtered = decide(prior, log_liks, 1.0, moves=np.array([0, move])).log_posterior
-        # over the initial class: tap 2 seen at position clip(k + move)
-        seen = np.clip(np.arange(k) + move, 0, k - 1)
-        second = log_liks[1].reshape(72, k)[:, seen].ravel()
-        initial = prior + log_liks[0] + second
-        initial = initial - logsumexp(initial)
-        expected = brute_force_shift(np.exp(initial), move, SPACE)
-        np.testing.assert_allclose(np.exp(filtered), expected, atol=1e-6)
+    log_liks = rng.normal(scale=2.0, size=(3, SPACE.n_classes)).astype(np.float32)
+    for there, back in ((-9, 4), (-3, 3), (0, 0), (2, -5), (9, -9)):
+        filtered = decide(prior, log_liks, 1.0, moves=np.array([0, there, back])).log_posterior
+        start = np.arange(k)
+        seen = [start, np.clip(start + there, 0, k - 1), np.clip(start + there + back, 0, k - 1)]
+        initial = prior + sum(log_liks[t].reshape(72, k)[:, seen[t]].ravel() for t in range(3))
+        initial = np.exp(initial - logsumexp(initial)).reshape(72, k)
+        expected = np.zeros((72, k))
+        for j in range(k):
+            expected[:, seen[2][j]] += initial[:, j]
+        np.testing.assert_allclose(np.exp(filtered), expected.ravel(), atol=1e-6)
 
 
 @settings(max_examples=20, deadline=None)

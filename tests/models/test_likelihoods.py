@@ -43,10 +43,11 @@ def test_taps(default_pair):
 
 @pytest.mark.parametrize("name", LIKELIHOODS)
 def test_filter_matches_enumeration_of_the_program(name, fitted, test_taps):
-    """Three taps of one class, the sensor moving between them (into a pile at the band's end)."""
+    """Four taps of one class, the sensor moving between them: to the band's end, past it (a tap
+    of the end), and back."""
     likelihood, params = fitted[name]
-    taps = test_taps[[12, 12, 12], [43, 48, 88]]  # the same orientation, three relative positions
-    moves = np.array([0, 1, 8])
+    taps = test_taps[[12, 12, 12, 12], [43, 88, 89, 63]]  # one orientation, along the path
+    moves = np.array([0, 9, 3, -8])
     exact = np.exp(enumerate_posterior(likelihood, params, taps, moves=moves))
     log_liks = likelihood.log_likelihood(params, taps)
     fast = decide(SPACE.log_prior(), log_liks, 1.0, moves=moves).log_posterior
