@@ -24,24 +24,39 @@ CLASSES = ClassSpace()
 
 
 def numpy_decide(log_prior, log_liks, threshold, moves):
-    """Tap by tap over the whole batch: shift, Bayes update, threshold on the angle marginal."""
+    """Tap by tap over the whole batch, vectorised, over the tracked positions (the band and a
+    margin past either end, as `palpate.inference` tracks them): shift (piling up past the
+    margin), Bayes update in probabilities, threshold on the angle marginal; the posterior
+    folded back onto the band's classes."""
     batch, n_taps, _ = log_liks.shape
-    k = CLASSES.n_positions
-    belief = np.broadcast_to(log_prior, (batch, CLASSES.n_classes)).copy()
+    a, k, m = CLASSES.n_angles, CLASSES.n_positions, CLASSES.margin
+    n = CLASSES.n_tracked
+    band = np.clip(np.arange(n) - m, 0, k - 1)  # the band class a tracked position looks like
+    belief = np.zeros((batch, a, n))
+    belief[:, :, m : m + k] = np.exp(log_prior).reshape(a, k)
     done = np.zeros(batch, bool)
+    rows = np.arange(batch)
     for t in range(n_taps):
-        grid = np.exp(belief).reshape(batch, CLASSES.n_angles, k)
-        target = np.clip(np.arange(k) + moves[:, t, None], 0, k - 1)  # [batch, k]
-        moved = np.zeros_like(grid)
-        for source in range(k):
-            np.add.at(moved, (np.arange(batch), slice(None), target[:, source]), grid[:, :, source])
-        with np.errstate(divide="ignore"):
-            posterior = np.log(moved.reshape(batch, -1)) + log_liks[:, t]
-        posterior -= logsumexp(posterior, axis=-1, keepdims=True)
-        belief = np.where(done[:, None], belief, posterior)
-        angle = np.exp(belief).reshape(batch, CLASSES.n_angles, k).sum(-1)
-        done |= angle.max(-1) > threshold
-    return belief
+        move = moves[:, t]
+        source = np.arange(n) - move[:, None]  # [batch, n]
+        inside = (source >= 0) & (source < n)
+        moved = np.take_along_axis(belief, np.clip(source, 0, n - 1)[:, None, :], -1)
+        moved *= inside[:, None, :]
+        cumulative = np.cumsum(belief, -1)  # piles: all that lands on either end
+        low = cumulative[rows, :, np.clip(-move, 0, n - 1)]
+        high = cumulative[:, :, -1] - np.where(
+            (n - 2 - move >= 0)[:, None], cumulative[rows, :, np.clip(n - 2 - move, 0, n - 1)], 0.0
+        )
+        moved[:, :, 0] = np.where((move <= 0)[:, None], low, moved[:, :, 0])
+        moved[:, :, -1] = np.where((move >= 0)[:, None], high, moved[:, :, -1])
+        posterior = moved * np.exp(log_liks[:, t].reshape(batch, a, k)[:, :, band])
+        posterior /= posterior.sum((1, 2), keepdims=True)
+        belief = np.where(done[:, None, None], belief, posterior)
+        done |= belief.sum(-1).max(-1) > threshold
+    folded = np.zeros((batch, a, k))
+    np.add.at(folded, (slice(None), slice(None), band), belief)
+    with np.errstate(divide="ignore"):
+        return np.log(folded.reshape(batch, -1))
 
 
 def numpy_tap(log_probs, low, width, tap):

@@ -1,8 +1,14 @@
 import os
 
 import pytest
+from hypothesis import settings
 
 from palpate.cli import main
+
+# no deadlines: a property's first example may compile, and CI machines are shared; speed is
+# measured in benchmarks/, never in tests
+settings.register_profile("palpate", deadline=None)
+settings.load_profile("palpate")
 
 
 @pytest.fixture(autouse=True, scope="session")
