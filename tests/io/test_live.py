@@ -153,7 +153,12 @@ def test_a_killed_live_session_can_be_replayed_and_loaded(tmp_path, default_pair
             pytest.fail(f"the session never got 5 taps: {live.communicate()[0].decode()[-2000:]}")
     finally:
         live.send_signal(kill)
-        live.wait()
+        try:
+            live.wait(timeout=60)
+        except subprocess.TimeoutExpired:  # a lost SIGTERM must fail the test, not hang it
+            live.kill()
+            pytest.fail(f"palpate live outlived {kill!r} by 60 s: "
+                        f"{live.communicate()[0].decode()[-2000:]}")  # fmt: skip
     recording = read_session(directory)
     assert len(recording.taps) >= 5
     if kill == signal.SIGKILL:  # no time to say how it ended
