@@ -109,10 +109,14 @@ def fold_belief(log_tracked, classes: ClassSpace = ClassSpace()):
     """A tracked belief ``[..., n_angles * n_tracked]`` over the classes ``[..., n_classes]``:
     a position past either end of the band counts as the end's class, which is what the sensor
     perceives there."""
-    k = classes.n_positions
-    band = np.clip(np.arange(classes.n_tracked) - classes.margin, 0, k - 1)
-    log_fold = np.where(band[:, None] == np.arange(k), 0.0, -np.inf)  # [n_tracked, k]
-    folded = logsumexp(_tracked(log_tracked, classes)[..., None] + log_fold, axis=-2)
+    k, m = classes.n_positions, classes.margin
+    grid = _tracked(log_tracked, classes)
+    if k == 1:
+        return logsumexp(grid, axis=-1)
+    # one pass over the margins, not a [n_tracked, n_positions] fold per belief
+    low = logsumexp(grid[..., : m + 1], axis=-1, keepdims=True)
+    high = logsumexp(grid[..., m + k - 1 :], axis=-1, keepdims=True)
+    folded = jnp.concatenate([low, grid[..., m + 1 : m + k - 1], high], axis=-1)
     return folded.reshape(*log_tracked.shape[:-1], classes.n_classes)
 
 
@@ -123,8 +127,8 @@ def shift_positions(log_belief, move, classes: ClassSpace = ClassSpace()):
 
     Beliefs are over the tracked positions (`extend_belief`), so a sensor moved past an end of
     the band and back returns where it was. Only belief shifted past the margin piles up in the
-    last tracked position: with the default margin, half the band, that takes moves the policy
-    of Eq. 10 makes only when lost.
+    last tracked position (in single decisions of the calibrated world a margin of 18 gave the
+    same errors as the default 9).
 
     Args:
         log_belief: normalised ``[..., n_angles * n_tracked]``.
