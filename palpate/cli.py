@@ -126,7 +126,7 @@ def _calibrate(args) -> None:
     found.anchors.to_csv(out / "anchors.csv", index=False)
     found.history.to_csv(out / "history.csv", index=False)
     ablation = session_ablation(found.values, runs=args.runs, decisions=args.decisions,
-                                seed=args.seed)  # fmt: skip
+                                seed=args.seed, measured=found.curves)  # fmt: skip
     ablation.to_csv(out / "sessions.csv", index=False)
     fig = plot_calibration(found.curves, ANCHORS)
     fig.savefig(out / "calibration.png", dpi=110)

@@ -42,3 +42,13 @@ def fitted(default_pair):
 
     likelihood = GaussianLikelihood(covariance="full")
     return likelihood, likelihood.fit(default_pair[0]), DatasetEnvironment(default_pair[1])
+
+
+@pytest.fixture(scope="session")
+def comparison():
+    """Synthetic paired results with a known difference and their Bayesian comparison
+    (`tests.analysis.synthetic.bayesian_case`): NUTS is costly, so fitted once for every test
+    that needs a fitted comparison."""
+    from tests.analysis.synthetic import bayesian_case
+
+    return bayesian_case()

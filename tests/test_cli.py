@@ -7,9 +7,12 @@ import pandas as pd
 import pytest
 import xarray as xr
 
+from palpate.analysis import bayes, calibration
+from palpate.analysis.calibration import CALIBRATION_THRESHOLDS
 from palpate.cli import main
 from palpate.io import datasets
 from palpate.io.live import read_session
+from tests.analysis.synthetic import calibration_curves
 
 
 def test_dataset_simulate_writes_train_and_test(simulated_dir):
@@ -59,14 +62,25 @@ def linked_files(index):
     return sorted(set(re.findall(r"\]\(([^)]+)\)", index.read_text())))
 
 
-def test_reproduce_writes_the_whole_report(default_pair, tmp_path, capsys):
+def test_reproduce_writes_the_whole_report(default_pair, comparison, monkeypatch, tmp_path,
+                                           capsys):  # fmt: skip
+    # NUTS is fitted and checked in tests/analysis/test_bayes.py; here the report writes what
+    # the comparison returns (that fit, for both errors), for the runs it was asked to read
+    asked = []
+
+    def compare(results, value, **kwargs):
+        asked.append((value, results.sizes["run"]))
+        return comparison[1]
+
+    monkeypatch.setattr(bayes, "compare_strategies", compare)
     out = tmp_path / "report"
-    args = ["reproduce", "--runs", "3", "--decisions", "5", "--thresholds", "0", "0.5", "0.99",
-            "--compare-likelihoods", "histogram", "gaussian-full", "--out", str(out),
-            "--quiet"]  # fmt: skip
+    args = ["reproduce", "--runs", "4", "--decisions", "5", "--thresholds", "0", "0.5", "0.99",
+            "--bayes-runs", "3", "--compare-likelihoods", "histogram", "gaussian-full", "--out",
+            str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
+    assert asked == [("angle_error_deg", 3), ("position_error_mm", 3)]
     results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
-    assert dict(results.taps.sizes) == {"strategy": 3, "threshold": 3, "run": 3, "decision": 5}
+    assert dict(results.taps.sizes) == {"strategy": 3, "threshold": 3, "run": 4, "decision": 5}
     assert list(results.strategy.values) == ["active", "weighted_prior", "weighted_posterior"]
     for name in ("angle_error_deg", "position_error_mm", "taps", "delta", "alpha",
                  "prediction_correct"):  # fmt: skip
@@ -90,10 +104,11 @@ def test_reproduce_writes_the_whole_report(default_pair, tmp_path, capsys):
     text = index.read_text()
     assert "Table 2: one-way ANOVA, active vs weighted_prior" in text
     assert "Table 4: one-way ANOVA, weighted_prior vs weighted_posterior" in text
-    assert "21 per strategy" not in text and "3 runs at each of 3 thresholds pooled" in text
-    assert (results.run_key.dims, results.run_key.shape) == (("run", "key_word"), (3, 2))
+    assert "21 per strategy" not in text and "4 runs at each of 3 thresholds pooled: 12" in text
+    assert "The first 3 runs." in text
+    assert (results.run_key.dims, results.run_key.shape) == (("run", "key_word"), (4, 2))
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["configuration"]["runs"] == 3 and manifest["seeds"]["experiment"] == 0
+    assert manifest["configuration"]["runs"] == 4 and manifest["seeds"]["experiment"] == 0
     assert {"experiment", "likelihoods", "report"} <= set(manifest["timings_s"])
     assert manifest["versions"]["numpyro"] and manifest["command"].startswith("palpate")
     assert list(pd.read_csv(out / "likelihoods.csv").likelihood) == ["histogram", "gaussian-full"]
@@ -177,15 +192,31 @@ def test_live_on_the_real_rig_without_nxt_python_says_what_to_install(tmp_path, 
     assert read_session(session).status.startswith("ImportError: the NXT tapper")
 
 
-def test_calibrate_writes_its_table_and_figure(tmp_path, capsys):
+def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
+    # worlds are measured in tests/analysis/test_calibration.py; here, curves whose errors grow
+    # with the noise, so the search has something to find
+    def measure(values, *, runs, decisions, seed, thresholds=CALIBRATION_THRESHOLDS):
+        t, scale = np.asarray(thresholds), values["noise_sd_counts"]
+        return calibration_curves(40 * scale * (1 - t) + 5, 7 * scale * (1 - t) + 0.2,
+                                  1 + 20 * t, thresholds=thresholds)  # fmt: skip
+
+    monkeypatch.setattr(calibration, "measure", measure)
     out = tmp_path / "calibration"
-    args = ["calibrate", "--design", "1", "--polish", "1", "--runs", "2", "--decisions", "2",
+    args = ["calibrate", "--design", "2", "--polish", "4", "--runs", "2", "--decisions", "2",
             "--out", str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
     assert "within_30pc" in capsys.readouterr().out
     assert linked_files(out / "index.md") == ["calibration.png"]
-    parameters = pd.read_csv(out / "parameters.csv")
-    assert {"parameter", "low", "high", "start", "calibrated", "reason"} <= set(parameters)
-    assert len(pd.read_csv(out / "history.csv")) >= 2
+    assert (out / "calibration.png").read_bytes()[:4] == b"\x89PNG"
+    parameters = pd.read_csv(out / "parameters.csv").set_index("parameter")
+    assert {"low", "high", "start", "calibrated", "reason"} <= set(parameters)
+    history = pd.read_csv(out / "history.csv")
+    assert len(history) >= 5 and parameters.calibrated.noise_sd_counts == pytest.approx(
+        history.noise_sd_counts[history.objective.idxmin()]
+    )
+    sessions = pd.read_csv(out / "sessions.csv")
+    assert sessions.world.unique().tolist() == [
+        "calibrated", "without session_rest_sd_counts", "without session_gain_sd",
+        "without session_placement_sd_mm", "one session"]  # fmt: skip
     assert main(["calibrate", "--runs", "1", "--out", str(tmp_path / "no")]) == 2
     assert "runs >= 2" in capsys.readouterr().err and not (tmp_path / "no").exists()

@@ -226,15 +226,21 @@ def calibrate(*, n_design: int = 16, n_polish: int = 32, runs: int = 30, decisio
             f"calibrate needs runs >= 2 (a standard error), decisions >= 1, n_design >= 1 and "
             f"n_polish >= 0; got {runs}, {decisions}, {n_design} and {n_polish}"
         )
-    rows = []
+    rows, best, seen = [], {}, {}
     bar = tqdm(total=1 + n_design + n_polish, desc="calibrating", unit="world",
                disable=not progress)  # fmt: skip
 
     def evaluate(u):
-        values = _from_unit(u, free)
-        loss = objective(measure(values, runs=runs, decisions=decisions, seed=seed))
-        rows.append({**values, "objective": loss})
         bar.update()
+        values = _from_unit(u, free)
+        point = tuple(values.values())
+        if point in seen:  # Nelder-Mead starts at the design's best, already measured
+            return seen[point]
+        curves = measure(values, runs=runs, decisions=decisions, seed=seed)
+        loss = seen[point] = objective(curves)
+        if not rows or loss < min(row["objective"] for row in rows):
+            best.update(values=values, curves=curves)  # a world is costly: keep the best's
+        rows.append({**values, "objective": loss})
         return loss
 
     sobol = stats.qmc.Sobol(len(free), scramble=True, seed=seed).random(n_design)
@@ -249,14 +255,12 @@ def calibrate(*, n_design: int = 16, n_polish: int = 32, runs: int = 30, decisio
         options={"maxfev": n_polish, "initial_simplex": _simplex(start)},
     )
     bar.close()
-    history = pd.DataFrame(rows)
-    best = history.drop(columns="objective").iloc[int(history.objective.argmin())].to_dict()
-    curves = measure(best, runs=runs, decisions=decisions, seed=seed)
+    values, curves = best["values"], best["curves"]
     parameters = pd.DataFrame(
         [{"parameter": f.name, "low": f.low, "high": f.high, "start": INITIAL[f.name],
-          "calibrated": best[f.name], "reason": f.reason} for f in free]
+          "calibrated": values[f.name], "reason": f.reason} for f in free]
     )  # fmt: skip
-    return Calibration(best, parameters, anchor_table(curves), curves, history)
+    return Calibration(values, parameters, anchor_table(curves), curves, pd.DataFrame(rows))
 
 
 def _simplex(start, size: float = 0.15) -> np.ndarray:
@@ -280,17 +284,22 @@ def anchor_table(curves: xr.Dataset, anchors=ANCHORS) -> pd.DataFrame:
 SESSION_SPREADS = ("session_rest_sd_counts", "session_gain_sd", "session_placement_sd_mm")
 
 
-def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72,
-                     seed: int = 0) -> pd.DataFrame:  # fmt: skip
-    """What the differences between two collections cost: active perception at ``values``,
-    then with each session spread set to zero in turn, then with none (train and test the same
-    fingertip, only their noise differs). A row each, the means at every threshold."""
+def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed: int = 0,
+                     measured: xr.Dataset | None = None) -> pd.DataFrame:  # fmt: skip
+    """What the differences between two collections cost: active perception at ``values``
+    (``measured``: its `measure`, if already at hand, as `Calibration.curves` is), then with
+    each session spread set to zero in turn, then with none (train and test the same fingertip,
+    only their noise differs). A row each, the means at every threshold."""
     cases = {"calibrated": values}
     cases |= {f"without {name}": values | {name: 0.0} for name in SESSION_SPREADS}
     cases["one session"] = values | dict.fromkeys(SESSION_SPREADS, 0.0)
     rows = []
     for case, v in cases.items():
-        mean = measure(v, runs=runs, decisions=decisions, seed=seed).sel(stat="mean")
+        if case == "calibrated" and measured is not None:
+            curves = measured
+        else:
+            curves = measure(v, runs=runs, decisions=decisions, seed=seed)
+        mean = curves.sel(stat="mean")
         for threshold in mean.threshold.values:
             m = mean.sel(threshold=threshold)
             rows.append({"world": case, "threshold": float(threshold),

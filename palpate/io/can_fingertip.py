@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import collections
 import queue
+import threading
 import time
 
 import can
@@ -39,10 +40,14 @@ class SensorTimeout(RuntimeError):
 
 class _Enqueue(can.Listener):
     def __init__(self, frames: queue.SimpleQueue):
-        self.frames = frames
+        self.frames, self.n_received = frames, 0
+        self.received = threading.Condition()
 
     def on_message_received(self, msg: can.Message) -> None:
         self.frames.put((time.perf_counter(), msg))
+        with self.received:
+            self.n_received += 1
+            self.received.notify_all()
 
 
 class CanFingertip:
@@ -78,8 +83,9 @@ class CanFingertip:
         self.first_sample = None  # index of the last tap's first sample among those decoded
         self.last_frame_at = None  # time.perf_counter() when the last tap's last frame arrived
         self._frames = queue.SimpleQueue()
+        self._enqueue = _Enqueue(self._frames)
         self._listeners = list(listeners)
-        self._notifier = can.Notifier(bus, [_Enqueue(self._frames), *self._listeners])
+        self._notifier = can.Notifier(bus, [self._enqueue, *self._listeners])
 
     @property
     def dropped(self) -> dict:
@@ -104,6 +110,20 @@ class CanFingertip:
                 self.n_decoded += 1
                 self.last_frame_at = arrived
                 return decoded[1]
+
+    def wait_received(self, n_frames: int) -> None:
+        """Block until ``n_frames`` frames in all have been received (a simulator that sends a
+        tap's frames in one burst calls this, so that the next `arm` discards all of them: the
+        receiving thread may lag the sender by a whole tap on a loaded machine). Raises
+        `SensorTimeout` if no frame comes for ``timeout_s``."""
+        enqueue = self._enqueue
+        with enqueue.received:
+            while enqueue.n_received < n_frames:
+                if not enqueue.received.wait(self.timeout_s):
+                    raise SensorTimeout(
+                        f"no frame for {self.timeout_s:g} s with {enqueue.n_received} of the "
+                        f"{n_frames} frames sent received"
+                    )
 
     def arm(self) -> None:
         """Start a tap's window now: what arrived before is decoded and discarded."""

@@ -103,16 +103,19 @@ class PublishingTapper:
         seed: the seed of the faults.
         rest_after: samples at rest sent after the tap: the real fingertip never stops sending,
             so a tap's window still fills when some of its samples were lost.
+        delivered: ``(n_frames) -> None``, called after each tap with the frames sent so far;
+            it blocks until the receiver has them all (`CanFingertip.wait_received`), so the
+            next tap's window cannot open on this tap's last frames still in flight.
         encoding: keyword arguments of `palpate.io.can.encode_samples`.
     """
 
     def __init__(self, bus, source, skin: SkinId = SkinId(), *, fault_rate: float = 0.0,
-                 seed: int = 0, rest_after: int = 20, **encoding):  # fmt: skip
+                 seed: int = 0, rest_after: int = 20, delivered=None, **encoding):  # fmt: skip
         if not 0.0 <= fault_rate <= 1.0:
             raise ValueError(f"fault_rate must be in [0, 1], got {fault_rate}")
         self.bus, self.source, self.skin, self.encoding = bus, source, skin, encoding
-        self.fault_rate, self.rest_after = fault_rate, rest_after
-        self.rng, self.spoilt = np.random.default_rng(seed), 0
+        self.fault_rate, self.rest_after, self.delivered = fault_rate, rest_after, delivered
+        self.rng, self.spoilt, self.n_sent = np.random.default_rng(seed), 0, 0
         self._clock_s = 0.0  # the fingertip's clock: its last frame's timestamp
 
     def tap(self) -> None:
@@ -134,6 +137,9 @@ class PublishingTapper:
                     data = data[: int(self.rng.integers(len(data)))]
                 frame.data, frame.dlc = data, len(data)
             self.bus.send(frame)
+            self.n_sent += 1
+        if self.delivered is not None:
+            self.delivered(self.n_sent)
 
     def stop(self) -> None:
         pass
@@ -223,7 +229,8 @@ def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed
         world = SimulatedPlatform(key, fingertip, stimulus=stimulus, start_mm=start_mm)
         sensor = CanFingertip(buses[1], skin, listeners=listeners, timeout_s=timeout_s)
         try:
-            tapper = PublishingTapper(buses[0], world.tap, skin, fault_rate=fault_rate, seed=seed)
+            tapper = PublishingTapper(buses[0], world.tap, skin, fault_rate=fault_rate, seed=seed,
+                                      delivered=sensor.wait_received)  # fmt: skip
             yield RigPlatform(world, tapper, sensor)
         finally:
             sensor.close()

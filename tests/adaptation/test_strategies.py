@@ -77,13 +77,19 @@ def test_strategy_named():
         Weighted("odd", "both").init(SPACE)
 
 
+_TRAVERSALS = {}
+
+
 def traverse(fitted, strategy, angles_deg, threshold, n_runs, seed=0):
-    """``n_runs`` runs of `follow_edges` over ``angles_deg`` ``[n_runs, n_decisions]``."""
-    likelihood, params, environment = fitted
-    run = partial(follow_edges, observe=environment.observer(likelihood, params),
-                  strategy=strategy, classes=SPACE, max_taps=50, u_fix=9)  # fmt: skip
+    """``n_runs`` runs of `follow_edges` over ``angles_deg`` ``[n_runs, n_decisions]``, compiled
+    once per strategy (the threshold is traced)."""
+    if (id(fitted), strategy) not in _TRAVERSALS:
+        likelihood, params, environment = fitted
+        run = partial(follow_edges, observe=environment.observer(likelihood, params),
+                      strategy=strategy, classes=SPACE, max_taps=50, u_fix=9)  # fmt: skip
+        _TRAVERSALS[id(fitted), strategy] = jax.jit(jax.vmap(run, in_axes=(0, None, 0)))
     keys = jax.random.split(jax.random.PRNGKey(seed), n_runs)
-    return jax.jit(jax.vmap(run, in_axes=(0, None, 0)))(keys, threshold, angles_deg)
+    return _TRAVERSALS[id(fitted), strategy](keys, threshold, angles_deg)
 
 
 @pytest.mark.parametrize("forward", ["paper", "bayes"])

@@ -1,10 +1,13 @@
 """Synthetic results with known differences, drawn from none of palpate's models: paired run
 effects, skewed noise and a tail of lost runs."""
 
+import jax
 import numpy as np
 import xarray as xr
 
 LOST, LOST_RANGE, RUN_MEAN = 0.1, (40.0, 100.0), 10.0
+# the Bayesian comparison's case: 5 % of runs lost far out, as the weighted prior's are
+FACTORS, LOST_FAR, LOST_FAR_RANGE = [1.0, 2.0], 0.05, (100.0, 170.0)
 
 
 def paired_results(rng, factors, n_runs: int, lost: float = LOST, lost_range=LOST_RANGE,
@@ -34,3 +37,27 @@ def paired_results(rng, factors, n_runs: int, lost: float = LOST, lost_range=LOS
 def true_difference(factors, lost: float = LOST) -> np.ndarray:
     """The mean error of "a" minus that of "b" in `paired_results`: the lost runs' cancel."""
     return (1 - lost) * RUN_MEAN * (1.0 - np.asarray(factors, float))
+
+
+def bayesian_case():
+    """Run means not drawn from the Bayesian model, and their comparison of the angle errors
+    (`palpate.analysis.bayes.compare_strategies`): `paired_results` of 100 runs, Gamma run
+    effects and noise about 10 deg, 5 % of runs lost between 100 and 170 deg; "b" errs twice as
+    much at the second threshold."""
+    from palpate.analysis.bayes import compare_strategies
+
+    results = paired_results(np.random.default_rng(5), FACTORS, 100, LOST_FAR, LOST_FAR_RANGE)
+    return results, compare_strategies(results, "angle_error_deg", key=jax.random.PRNGKey(2))
+
+
+def calibration_curves(angle, position, taps, capped=None, se=0.1,
+                       thresholds=(0.0, 0.5, 0.9, 0.99)) -> xr.Dataset:  # fmt: skip
+    """`palpate.analysis.calibration.measure`-shaped curves with the given means over
+    ``thresholds``, none lost, none ``capped`` unless given, and one standard error for all."""
+    n = len(thresholds)
+    capped = np.zeros(n) if capped is None else capped
+    mean = {"angle_error_deg": angle, "position_error_mm": position, "taps": taps,
+            "capped": capped, "lost": np.zeros(n)}  # fmt: skip
+    data = {name: (("stat", "threshold"), np.stack([np.asarray(v, float), np.full(n, se)]))
+            for name, v in mean.items()}  # fmt: skip
+    return xr.Dataset(data, coords={"stat": ["mean", "se"], "threshold": list(thresholds)})

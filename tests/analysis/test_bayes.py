@@ -13,20 +13,20 @@ from palpate.analysis.bayes import (
     posterior_predictive_check,
     run_log_likelihood,
 )
-from tests.analysis.synthetic import paired_results, true_difference
+from tests.analysis.synthetic import FACTORS, LOST_FAR, true_difference
 
 HIGH = highest_errors()["angle_error_deg"]
-FACTORS, LOST = [1.0, 2.0], 0.05
 
 
 def test_the_error_distribution_is_normalised_and_has_its_mean():
     for where in (0.5, 0.7):  # lost runs uniform, and lost mostly far out
         d = ErrorDistribution(zero=0.2, lost=0.1, where=where, concentration=3.0, rate=0.5,
                               high=HIGH)  # fmt: skip
-        density = lambda y, d=d: float(jnp.exp(d.log_prob(jnp.float32(y))))  # noqa: E731
+        log_prob = jax.jit(d.log_prob)  # quad calls it thousands of times
+        density = lambda y, f=log_prob: float(jnp.exp(f(jnp.float32(y))))  # noqa: E731
         mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0, 170.0], limit=400)[0]
         assert mass + float(jnp.exp(d.log_prob(0.0))) == pytest.approx(1.0, abs=1e-3)
-        draws = d.sample(jax.random.PRNGKey(0), (1_000_000,))
+        draws = jax.jit(d.sample, static_argnums=1)(jax.random.PRNGKey(0), (1_000_000,))
         assert float(draws.mean()) == pytest.approx(float(d.mean), rel=0.01)
         assert float((draws == 0).mean()) == pytest.approx(0.9 * 0.2, abs=0.005)
         far = stats.beta(2 * where, 2 * (1 - where)).sf(40 / HIGH)  # the gamma stays below 40
@@ -58,20 +58,11 @@ def test_the_run_likelihood_integrates_the_run_effect_out():
         np.testing.assert_allclose(got[i], expected, rtol=1e-4)
 
 
-@pytest.fixture(scope="module")
-def comparison():
-    """Run means not drawn from the model: Gamma run effects and noise about 10 deg, and 5 % of
-    runs lost far out, uniformly between 100 and 170 deg (as the weighted prior's are); "b"
-    errs twice as much at the second threshold."""
-    results = paired_results(np.random.default_rng(5), FACTORS, 100, LOST, (100.0, 170.0))
-    return results, compare_strategies(results, "angle_error_deg", key=jax.random.PRNGKey(2))
-
-
 def test_the_bayesian_interval_covers_the_known_difference(comparison):
     results, fit = comparison
     assert fit.chosen == "paired, lost"  # LOO prefers the run effect and the lost component
     d = fit.differences.set_index("threshold")
-    truth = true_difference(FACTORS, LOST)
+    truth = true_difference(FACTORS, LOST_FAR)
     assert ((d.hdi_low <= truth) & (truth <= d.hdi_high)).all(), (d, truth)
     assert d.ppc_passes.all() and d.converged.all()
     # convergence is judged on unrounded diagnostics (az.summary rounds r_hat to 0.01)

@@ -4,21 +4,10 @@ import math
 
 import numpy as np
 import pytest
-import xarray as xr
 
 from palpate.analysis import calibration
 from palpate.analysis.calibration import ANCHORS, FREE, anchor_table, objective
-
-THRESHOLDS = [0.0, 0.5, 0.9, 0.99]
-
-
-def curves(angle, position, taps, capped=(0, 0, 0, 0), se=0.1):
-    """`measure`-shaped curves with the given means over ``THRESHOLDS`` and one s.e. for all."""
-    mean = {"angle_error_deg": angle, "position_error_mm": position, "taps": taps,
-            "capped": capped, "lost": np.zeros(4)}  # fmt: skip
-    data = {name: (("stat", "threshold"), np.stack([np.asarray(v, float), np.full(4, se)]))
-            for name, v in mean.items()}  # fmt: skip
-    return xr.Dataset(data, coords={"stat": ["mean", "se"], "threshold": THRESHOLDS})
+from tests.analysis.synthetic import calibration_curves as curves
 
 
 def test_the_objective_is_the_squared_log_ratio_to_the_anchors():
@@ -60,9 +49,11 @@ def test_the_unit_cube_maps_onto_the_ranges():
 
 
 def test_calibrate_on_a_tiny_case_keeps_the_best_world_and_is_deterministic():
-    tiny = dict(n_design=2, n_polish=2, runs=2, decisions=2, progress=False)
+    tiny = dict(n_design=1, n_polish=1, runs=2, decisions=2, progress=False)
     found = calibration.calibrate(**tiny)
-    assert len(found.history) >= 4
+    # the initial values and one design point: Nelder-Mead's one evaluation is the design's
+    # best, not measured again
+    assert len(found.history) == 2
     assert found.history.objective.min() == pytest.approx(objective(found.curves))
     assert set(found.parameters.parameter) == {f.name for f in FREE}
     for f, value in zip(FREE, found.parameters.calibrated, strict=True):

@@ -1,3 +1,4 @@
+import functools
 from functools import partial
 
 import jax
@@ -20,11 +21,17 @@ def oracle(key, angle_deg, offset_mm):
     return 3.0 * jax.nn.one_hot(true, SPACE.n_classes)
 
 
+@functools.cache
+def _compiled(**settings):
+    return jax.jit(partial(follow_contour, **settings))
+
+
 def run(key, threshold, observe=oracle, **kwargs):
+    """`follow_contour`, compiled once per setting (the key and the threshold are traced)."""
     settings = dict(observe=observe, strategy=Active(), contour=CIRCLE, classes=SPACE,
                     n_decisions=1, max_taps=2, step_mm=3.5, u_fix=9)  # fmt: skip
     settings.update(kwargs)
-    return jax.jit(partial(follow_contour, **settings))(key, threshold)
+    return _compiled(**settings)(key, threshold)
 
 
 @pytest.mark.parametrize("seed", range(5))

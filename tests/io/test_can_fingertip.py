@@ -24,12 +24,6 @@ def _samples(rng, n, rest=240):
     return np.clip(rest + rng.integers(-1, 2, (n, 12)), 0, 255).astype(np.uint8)
 
 
-def _wait_until_queued(fingertip, n_frames):
-    deadline = time.monotonic() + 2.0
-    while fingertip._frames.qsize() < n_frames and time.monotonic() < deadline:
-        time.sleep(0.001)
-
-
 def test_a_platform_triggered_tap_is_the_first_100_samples_after_arming(buses):
     sender, receiver = buses
     rng = np.random.default_rng(0)
@@ -38,7 +32,7 @@ def test_a_platform_triggered_tap_is_the_first_100_samples_after_arming(buses):
         before, tap, after = _samples(rng, 7), _samples(rng, 100, 180), _samples(rng, 5)
         start = time.time()
         publish(sender, before, start_s=start)
-        _wait_until_queued(fingertip, 14)
+        fingertip.wait_received(14)
         fingertip.arm()  # the 7 samples sent before are decoded and discarded
         sent = time.perf_counter()
         publish(sender, np.concatenate([tap, after]), start_s=start + 7 * 0.02)  # streaming on
@@ -75,6 +69,8 @@ def test_frames_that_stop_coming_raise_a_clear_timeout(buses):
         with pytest.raises(SensorTimeout, match=r"0x3E0, 0x4E0\) for 0.2 s .* sample 41 of 100"):
             fingertip.tap()
         assert time.monotonic() - start < 1.0
+        with pytest.raises(SensorTimeout, match="no frame for 0.2 s with 80 of the 81 frames"):
+            fingertip.wait_received(81)
     finally:
         fingertip.close()
 
@@ -118,7 +114,7 @@ def test_every_frame_received_reaches_the_listeners(buses, tmp_path):
         publish(sender, samples, start_s=time.time())
         sender.send(can.Message(arbitration_id=0x123, data=b"\x01", is_extended_id=False))
         fingertip.tap()
-        _wait_until_queued(fingertip, 1)
+        fingertip.wait_received(201)
     finally:
         fingertip.close()
     assert not logger.file.closed  # the logger's owner closes it

@@ -1,5 +1,7 @@
+import time
 from types import SimpleNamespace
 
+import can
 import jax
 import numpy as np
 import pytest
@@ -95,10 +97,20 @@ def test_without_nxt_python_the_tapper_says_what_to_install():
         pytest.skip("nxt-python is installed")
 
 
+class SlowListener(can.Listener):
+    """Holds up the receiving thread, as a loaded machine does."""
+
+    def on_message_received(self, msg):
+        time.sleep(2e-4)
+
+
 def test_the_simulated_rig_reads_back_the_taps_it_publishes():
     circle = Circle()
     key = jax.random.PRNGKey(3)
-    with simulated_rig(key, start_mm=circle.point(30.0, 0.0), stimulus=circle) as rig:
+    # the receiving thread lags the sender by about a tap's frames (240 x 0.2 ms), which would
+    # open each window on the last tap's rest frames were the tapper not to wait for delivery
+    with simulated_rig(key, start_mm=circle.point(30.0, 0.0), stimulus=circle,
+                       listeners=[SlowListener()]) as rig:  # fmt: skip
         taps = [rig.tap() for _ in range(3)]
         rig.move_to(*circle.point(30.0, 2.0))
         taps.append(rig.tap())
