@@ -46,13 +46,15 @@ def test_the_run_likelihood_integrates_the_run_effect_out():
                "z": jnp.asarray(rng.normal(0, 1, (n, 2, 4, 1)))}  # fmt: skip
     candidate = Candidate(paired=True, lost=True)
     got = run_log_likelihood(samples, y, HIGH, candidate)
+    from palpate.analysis.bayes import _observation
+
     z = np.linspace(-8, 8, 4001)
+    grid_log_p = jax.jit(lambda params, u: _observation(params, HIGH, u, candidate)
+                         .log_prob(y).sum(-1))  # fmt: skip
     for i in range(n):
         params = {k: v[i] for k, v in samples.items()}
         u = params["tau"][None] * jnp.asarray(z)[:, None, None, None]  # [grid, t, r, 1]
-        from palpate.analysis.bayes import _observation
-
-        log_p = _observation(params, HIGH, u, candidate).log_prob(y).sum(-1)  # [grid, t, r]
+        log_p = grid_log_p(params, u)  # [grid, t, r]
         integrand = np.exp(np.asarray(log_p, float)) * np.exp(-(z**2) / 2)[:, None, None]
         expected = np.log(np.trapezoid(integrand, z, axis=0) / np.sqrt(2 * np.pi))
         np.testing.assert_allclose(got[i], expected, rtol=1e-4)
