@@ -13,9 +13,10 @@ import time
 import numpy as np
 from scipy.special import logsumexp
 
-from palpate.exploration import PAPER_THRESHOLDS, Circle, DatasetEnvironment, run_experiment
+from palpate.exploration import PAPER_THRESHOLDS, DatasetEnvironment, run_experiment
 from palpate.io import datasets
 from palpate.models import ClassSpace, GaussianLikelihood
+from palpate.world import Circle
 
 CLASSES = ClassSpace()
 PROTOCOL_RUNS = 10_000

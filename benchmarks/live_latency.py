@@ -31,13 +31,13 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from palpate.adaptation import strategy_named
-from palpate.exploration.objects import Circle
 from palpate.io import datasets
 from palpate.io.can import decode_frames
 from palpate.io.live import LivePerception, run_live
-from palpate.io.platform import SimulatedPlatform
 from palpate.io.rig import PublishingTapper, simulated_rig
 from palpate.models import ClassSpace, likelihood_named
+from palpate.world.objects import Circle
+from palpate.world.platform import SimulatedPlatform
 
 CLASSES = ClassSpace()
 

@@ -16,10 +16,10 @@ import time
 import jax
 import numpy as np
 
-from palpate.exploration import Circle
-from palpate.io import FingertipParams, SimulatedPlatform, collect, datasets
-from palpate.io.fingertip import _press_profile, _receptive_field, taxel_positions_mm
+from palpate.io import collect, datasets
 from palpate.models import ClassSpace
+from palpate.world import Circle, FingertipParams, SimulatedPlatform
+from palpate.world.fingertip import _press_profile, _receptive_field, taxel_positions_mm
 
 
 def numpy_tap(params: FingertipParams, rng: np.random.Generator, angle_deg, offset_mm):

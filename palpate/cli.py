@@ -10,8 +10,9 @@ import time
 from pathlib import Path
 
 from palpate.adaptation import CONFIDENCES, FORWARD_MODELS, STRATEGIES
-from palpate.exploration import OBJECTS, PAPER_THRESHOLDS
+from palpate.exploration import PAPER_THRESHOLDS
 from palpate.models import LIKELIHOODS
+from palpate.world import OBJECTS
 
 __all__ = ["main"]
 
@@ -56,94 +57,35 @@ def _likelihood_compare(args) -> None:
 
 
 def _reproduce(args) -> None:
-    import jax
+    from palpate.analysis.reproduce import reproduce
 
-    from palpate.adaptation import strategy_named
-    from palpate.analysis.likelihoods import compare_likelihoods, write_comparison
-    from palpate.analysis.report import write_report
-    from palpate.exploration import (
-        DatasetEnvironment,
-        SimulatedEnvironment,
-        object_named,
-        run_experiment,
-    )
-    from palpate.exploration.experiment import check_thresholds
-    from palpate.io import datasets
-    from palpate.models import likelihood_named
-
-    # every argument is checked before any work
-    likelihood, contour = likelihood_named(args.likelihood), object_named(args.object)
-    names = [name for arg in args.strategies for name in arg.split(",") if name]
-    strategies = [strategy_named(name, args.forward, args.confidence) for name in names]
-    compared = [likelihood_named(name) for name in dict.fromkeys(args.compare_likelihoods)]
-    thresholds = check_thresholds(args.thresholds)
-    bayes = _bayes_runs(args)
-    out = Path(args.out)
-    timings, start = {}, time.perf_counter()
-    train = datasets.default("train")
-    test = datasets.default("test")
-    simulated = args.environment == "simulated"
-    # fresh taps come from the test collection's session: another mounting than training's
-    environment = (SimulatedEnvironment(session=datasets.session("test")) if simulated
-                   else DatasetEnvironment(test))  # fmt: skip
-    params = likelihood.fit(train)
-    timings["datasets_and_fit"] = round(time.perf_counter() - start, 1)
-    results = run_experiment(
-        likelihood, params, environment, strategies=strategies, thresholds=thresholds,
-        n_runs=args.runs, n_decisions=args.decisions, key=jax.random.PRNGKey(args.seed),
-        contour=contour, progress=not args.quiet,
+    start = time.perf_counter()
+    results, index = reproduce(
+        args.out, likelihood=args.likelihood, forward=args.forward, confidence=args.confidence,
+        strategies=[name for arg in args.strategies for name in arg.split(",") if name],
+        thresholds=args.thresholds, runs=args.runs, decisions=args.decisions, object=args.object,
+        environment=args.environment, compare=args.compare_likelihoods, seed=args.seed,
+        bayes_runs=args.bayes_runs, command=_command(), progress=not args.quiet,
     )  # fmt: skip
-    timings["experiment"] = round(time.perf_counter() - start - sum(timings.values()), 1)
-    results.attrs.update(seed=args.seed, object=args.object, forward=args.forward,
-                         confidence=args.confidence)  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
-    compressed = {name: {"zlib": True, "complevel": 4} for name in results.data_vars}
-    results.to_netcdf(out / "results.nc", engine="h5netcdf", encoding=compressed)
-    table = None
-    if compared:
-        table = compare_likelihoods(train, test, compared, progress=not args.quiet)
-        write_comparison(table, out)
-        timings["likelihoods"] = round(time.perf_counter() - start - sum(timings.values()), 1)
-    index = write_report(results, out, contour=contour, likelihoods=table, timings=timings,
-                         command="palpate " + " ".join(sys.argv[1:]),
-                         progress=not args.quiet, **bayes)  # fmt: skip
     _print_summary(results)
     print(f"wrote {index} and results.nc ({time.perf_counter() - start:.0f} s)")
 
 
+def _command() -> str:
+    return "palpate " + " ".join(sys.argv[1:])
+
+
 def _calibrate(args) -> None:
-    from palpate.analysis.calibration import calibrate, session_ablation
-    from palpate.analysis.figures import plot_calibration
-    from palpate.analysis.paper import ANCHORS
-    from palpate.analysis.report import markdown_table
+    from palpate.analysis.calibration import calibrate, write_calibration
 
     found = calibrate(n_design=args.design, n_polish=args.polish, runs=args.runs,
                       decisions=args.decisions, seed=args.seed,
                       progress=not args.quiet)  # fmt: skip
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    found.parameters.to_csv(out / "parameters.csv", index=False)
-    found.anchors.to_csv(out / "anchors.csv", index=False)
-    found.history.to_csv(out / "history.csv", index=False)
-    ablation = session_ablation(found.values, runs=args.runs, decisions=args.decisions,
-                                seed=args.seed, measured=found.curves)  # fmt: skip
-    ablation.to_csv(out / "sessions.csv", index=False)
-    fig = plot_calibration(found.curves, ANCHORS)
-    fig.savefig(out / "calibration.png", dpi=110)
-    (out / "index.md").write_text(
-        f"# Calibration\n\n`palpate {' '.join(sys.argv[1:])}`: {len(found.history)} worlds, "
-        f"{args.runs} runs of {args.decisions} decisions each, common random numbers (seed "
-        f"{args.seed}).\n\n"
-        f"## Free parameters\n\n{markdown_table(found.parameters, index=False)}\n\n"
-        f"## The paper's Figure 5 anchors\n\n{markdown_table(found.anchors, index=False)}\n\n"
-        "![calibration](calibration.png)\n\n## What the differences between sessions cost\n\n"
-        "Active perception at the calibrated values, with each session spread set to zero in "
-        "turn, and with train and test from one session:\n\n"
-        f"{markdown_table(ablation.round(3), index=False)}\n"
-    )  # fmt: skip
+    index = write_calibration(found, args.out, runs=args.runs, decisions=args.decisions,
+                              seed=args.seed, command=_command())  # fmt: skip
     print(found.parameters.drop(columns="reason").to_string(index=False))
     print(found.anchors.to_string(index=False))
-    print(f"wrote {out / 'index.md'}")
+    print(f"wrote {index}")
 
 
 def _print_summary(results) -> None:
@@ -158,40 +100,19 @@ def _print_summary(results) -> None:
 
 def _report(args) -> None:
     import pandas as pd
-    import xarray as xr
 
     from palpate.analysis.report import write_report
-    from palpate.exploration import object_named
+    from palpate.io.results import load_results
+    from palpate.world import object_named
 
-    path = Path(args.results)
-    if not path.exists():
-        raise FileNotFoundError(f"no results file {path}")
-    results = xr.load_dataset(path, engine="h5netcdf")
-    if "strategy" not in results.dims or "angle_error_deg" not in results:
-        raise ValueError(f"{path} does not hold experiment results (palpate reproduce writes them)")
+    results = load_results(args.results)
     name = results.attrs.get("object")
-    contour = object_named(name) if name else None
-    table = path.with_name("likelihoods.csv")
+    table = Path(args.results).with_name("likelihoods.csv")
     likelihoods = pd.read_csv(table, index_col=0) if table.exists() else None
-    index = write_report(results, args.out, contour=contour, likelihoods=likelihoods,
-                         command="palpate " + " ".join(sys.argv[1:]),
-                         **_bayes_runs(args))  # fmt: skip
+    index = write_report(results, args.out, contour=object_named(name) if name else None,
+                         likelihoods=likelihoods, command=_command(),
+                         bayes_runs=args.bayes_runs)  # fmt: skip
     print(f"wrote {index}")
-
-
-def _bayes_argument(parser) -> None:
-    parser.add_argument("--bayes-runs", type=int, metavar="N",
-                        help="runs the Bayesian comparison reads (default: the report's, 100; "
-                        "0: none)")  # fmt: skip
-
-
-def _bayes_runs(args) -> dict:
-    """``--bayes-runs`` as `write_report`'s keyword, if given; refused below 0."""
-    if args.bayes_runs is None:
-        return {}
-    if args.bayes_runs < 0:
-        raise ValueError(f"--bayes-runs must be >= 0, got {args.bayes_runs}")
-    return {"bayes_runs": args.bayes_runs}
 
 
 def _fitted(name: str, params_path: str | None):
@@ -222,8 +143,8 @@ def _likelihood_fit(args) -> None:
 
 def _perception(config: dict):
     from palpate.adaptation import strategy_named
-    from palpate.exploration import object_named
     from palpate.io.live import LivePerception
+    from palpate.world import object_named
 
     likelihood, params = _fitted(config["likelihood"], config["params"])
     strategy = strategy_named(config["strategy"], config["forward"], config["confidence"])
@@ -260,12 +181,9 @@ def _sigterm_interrupts():
 
 
 def _live(args) -> None:
-    import jax
-
-    from palpate.exploration import object_named
     from palpate.io.can import SkinId
-    from palpate.io.live import Session, run_live
-    from palpate.io.rig import real_rig, simulated_rig
+    from palpate.io.live import run_live
+    from palpate.io.session import Session
 
     if not args.simulate and not (args.interface and args.channel and args.rcx):
         raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
@@ -273,7 +191,7 @@ def _live(args) -> None:
     config = {name: getattr(args, name) for name in ("likelihood", "params", "strategy",
               "forward", "confidence", "threshold", "max_taps", "decisions", "simulate",
               "interface", "channel", "rcx", "faults", "seed", "object", "start")}  # fmt: skip
-    config.update(skin=list(skin), command="palpate " + " ".join(sys.argv[1:]))
+    config.update(skin=list(skin), command=_command())
     perception = _perception(config)
     directory = Path(args.session or f"sessions/{time.strftime('%Y%m%d-%H%M%S')}")
     session = Session(directory, config)
@@ -281,27 +199,11 @@ def _live(args) -> None:
     try:
         with contextlib.ExitStack() as stack:
             stack.enter_context(_sigterm_interrupts())
-            if args.simulate:
-                contour = object_named(args.object)
-                start = args.start or [float(v) for v in contour.boundary(0.0)]
-                rig = stack.enter_context(simulated_rig(
-                    jax.random.PRNGKey(args.seed), start_mm=start, stimulus=contour,
-                    fault_rate=args.faults, seed=args.seed, skin=skin,
-                    listeners=[session.frames],
-                ))  # fmt: skip
-            else:
-                rig = stack.enter_context(real_rig(
-                    args.rcx, args.interface, args.channel, skin=skin, nxt_port=args.nxt_port,
-                    speed=args.speed, listeners=[session.frames],
-                ))  # fmt: skip
-                if args.start:
-                    rig.axes.move_to(*args.start)  # a positioning move, not bound by max_move_mm
+            rig = stack.enter_context(_rig(args, skin, session.frames))
 
             def show(decision):
-                truth = None
-                if args.simulate:
-                    pose = rig.axes.stimulus.edge_pose(decision.x_mm, decision.y_mm)
-                    truth = float(pose.angle_deg)
+                stimulus = getattr(rig.axes, "stimulus", None)  # known on the simulated rig
+                truth = stimulus and float(stimulus.edge_pose(decision.x_mm, decision.y_mm)[0])
                 _print_decision(decision, truth)
 
             try:
@@ -318,8 +220,32 @@ def _live(args) -> None:
     print(f"frames dropped: {dropped or 'none'}; wrote {directory}")
 
 
+@contextlib.contextmanager
+def _rig(args, skin, frames):
+    """The rig ``palpate live`` runs on, ``frames`` listening to its CAN bus: the simulated one
+    (``--simulate``) or the real one, at ``--start`` if given."""
+    import jax
+
+    from palpate.io.rig import real_rig, simulated_rig
+    from palpate.world import object_named
+
+    if args.simulate:
+        contour = object_named(args.object)
+        start = args.start or [float(v) for v in contour.boundary(0.0)]
+        with simulated_rig(jax.random.PRNGKey(args.seed), start_mm=start, stimulus=contour,
+                           fault_rate=args.faults, seed=args.seed, skin=skin,
+                           listeners=[frames]) as rig:  # fmt: skip
+            yield rig
+        return
+    with real_rig(args.rcx, args.interface, args.channel, skin=skin, nxt_port=args.nxt_port,
+                  speed=args.speed, listeners=[frames]) as rig:  # fmt: skip
+        if args.start:
+            rig.axes.move_to(*args.start)  # a positioning move, not bound by max_move_mm
+        yield rig
+
+
 def _replay(args) -> None:
-    from palpate.io.live import read_session, replay
+    from palpate.io.session import read_session, replay
 
     recording = read_session(args.session)
     config = dict(recording.config)
@@ -340,13 +266,20 @@ def build_parser() -> argparse.ArgumentParser:
         prog="palpate", description="Active and adaptive Bayesian tactile perception."
     )
     commands = parser.add_subparsers(dest="command", required=True)
+    for add in (_reproduce_parser, _calibrate_parser, _report_parser, _live_parser,
+                _replay_parser, _dataset_parser, _likelihood_parser):  # fmt: skip
+        add(commands)
+    return parser
 
-    reproduce = commands.add_parser(
+
+def _reproduce_parser(commands) -> None:
+    from palpate.analysis.reproduce import COMPARED_LIKELIHOODS, ENVIRONMENTS
+
+    p = commands.add_parser(
         "reproduce", help="the paper's contour-following experiment on the simulated dataset"
     )
-    reproduce.add_argument("--runs", type=int, default=100, help="runs per threshold (100)")
-    reproduce.add_argument("--decisions", type=int, default=72, help="decisions per run (72)")
-    reproduce.add_argument(
+    _add_monte_carlo_arguments(p, runs=100, per="threshold", out="reports/latest")
+    p.add_argument(
         "--thresholds",
         type=float,
         nargs="+",
@@ -354,165 +287,233 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="BETA",
         help="belief thresholds (0, 0.05, ..., 0.95, 0.99)",
     )
-    reproduce.add_argument(
-        "--likelihood",
-        default="histogram",
-        choices=sorted(LIKELIHOODS),
-        help="likelihood (histogram, the paper's)",
-    )
-    reproduce.add_argument(
+    p.add_argument(
         "--strategies",
         nargs="+",
         default=list(STRATEGIES),
         metavar="NAME",
         help=f"strategies, separated by commas or spaces (all: {','.join(STRATEGIES)})",
     )
-    reproduce.add_argument(
-        "--forward",
-        default="paper",
-        choices=sorted(FORWARD_MODELS),
-        help="how the adaptive strategies learn Delta: paper (PIG, Eq. 14-18; the default) or "
-        "bayes (Dirichlet-categorical)",
-    )
-    reproduce.add_argument(
-        "--confidence",
-        default="paper",
-        choices=sorted(CONFIDENCES),
-        help="their confidence alpha: paper (Eq. 19-22; the default) or dbn (a dynamic "
-        "Bayesian network)",
-    )
-    reproduce.add_argument("--object", default="circle", choices=sorted(OBJECTS))
-    reproduce.add_argument(
+    _add_model_arguments(p, defaults=True)
+    p.add_argument("--object", default="circle", choices=sorted(OBJECTS))
+    p.add_argument(
         "--environment",
-        default="dataset",
-        choices=["dataset", "simulated"],
+        default=ENVIRONMENTS[0],
+        choices=ENVIRONMENTS,
         help="recorded test taps (the paper's offline mode) or fresh ones",
     )
-    reproduce.add_argument(
+    p.add_argument(
         "--compare-likelihoods",
         nargs="*",
-        default=["histogram", "gaussian", "gaussian-full"],
+        default=list(COMPARED_LIKELIHOODS),
         metavar="NAME",
-        help="likelihoods compared in the report (histogram gaussian gaussian-full; none: skip)",
+        help=f"likelihoods compared in the report ({' '.join(COMPARED_LIKELIHOODS)}; none: skip)",
     )
-    reproduce.add_argument("--out", default="reports/latest", help="report directory")
-    reproduce.add_argument("--seed", type=int, default=0, help="seed of the runs (0)")
-    reproduce.add_argument("--quiet", action="store_true", help="no progress bars")
-    _bayes_argument(reproduce)
-    reproduce.set_defaults(run=_reproduce)
+    _add_bayes_argument(p)
+    p.set_defaults(run=_reproduce)
 
-    calibrate = commands.add_parser(
+
+def _calibrate_parser(commands) -> None:
+    p = commands.add_parser(
         "calibrate", help="fit the simulated world's free parameters to the paper's Figure 5"
     )
-    calibrate.add_argument("--design", type=int, default=16, help="Sobol design points (16)")
-    calibrate.add_argument("--polish", type=int, default=32,
-                           help="Nelder-Mead evaluations from the design's best (32)")  # fmt: skip
-    calibrate.add_argument("--runs", type=int, default=30, help="runs per evaluation (30)")
-    calibrate.add_argument("--decisions", type=int, default=72, help="decisions per run (72)")
-    calibrate.add_argument("--seed", type=int, default=0, help="seed of every evaluation (0)")
-    calibrate.add_argument("--out", default="reports/calibration", help="output directory")
-    calibrate.add_argument("--quiet", action="store_true", help="no progress bar")
-    calibrate.set_defaults(run=_calibrate)
+    p.add_argument("--design", type=int, default=16, help="Sobol design points (16)")
+    p.add_argument(
+        "--polish", type=int, default=32, help="Nelder-Mead evaluations from the design's best (32)"
+    )
+    _add_monte_carlo_arguments(p, runs=30, per="world", out="reports/calibration")
+    p.set_defaults(run=_calibrate)
 
-    report = commands.add_parser("report", help="rebuild a report from saved results")
-    report.add_argument("results", help="a results.nc written by palpate reproduce")
-    report.add_argument("--out", required=True, help="report directory")
-    _bayes_argument(report)
-    report.set_defaults(run=_report)
 
-    live = commands.add_parser(
+def _report_parser(commands) -> None:
+    p = commands.add_parser("report", help="rebuild a report from saved results")
+    p.add_argument("results", help="a results.nc written by palpate reproduce")
+    p.add_argument("--out", required=True, help="report directory")
+    _add_bayes_argument(p)
+    p.set_defaults(run=_report)
+
+
+def _live_parser(commands) -> None:
+    p = commands.add_parser(
         "live", help="online perception and contour following on the rig (or --simulate)"
     )
-    source = live.add_argument_group("rig")
-    source.add_argument("--simulate", action="store_true",
-                        help="a simulated fingertip on a virtual bus, simulated axes")  # fmt: skip
-    source.add_argument("--interface", help="the fingertip's python-can interface (socketcan...)")
-    source.add_argument("--channel", help="its channel (can0, ...)")
-    source.add_argument("--rcx", metavar="URL", help="serial port of the RCX controller")
-    source.add_argument("--speed", type=int, default=20, help="RCX speed, %% of its top (20)")
-    source.add_argument("--nxt-port", default="A", choices=["A", "B", "C"],
-                        help="NXT motor port of the tapper (A)")  # fmt: skip
-    source.add_argument("--board", type=int, default=14, help="skin board id (14)")
-    source.add_argument("--triangle", type=int, default=0, help="skin triangle id (0)")
-    source.add_argument("--faults", type=float, default=0.0, metavar="RATE",
-                        help="--simulate: fraction of frames spoilt on purpose (0)")  # fmt: skip
-    _add_perception_arguments(live, defaults=True)
-    live.add_argument("--decisions", type=int, default=36, help="decisions to take (36)")
-    live.add_argument("--max-taps", type=int, default=50, help="cap on taps per decision (50)")
-    live.add_argument("--session", metavar="DIR", help="where to record (sessions/<time>)")
-    live.add_argument("--seed", type=int, default=0, help="--simulate: seed of the taps (0)")
-    live.add_argument("--object", default="circle", choices=sorted(OBJECTS),
-                      help="the object on the table: simulated, and its perimeter sets the step "
-                      "along the contour (circle)")  # fmt: skip
-    live.add_argument("--start", type=float, nargs=2, metavar=("X_MM", "Y_MM"),
-                      help="where to start (default: where the rig stands; simulated: the "
-                      "object's edge at polar angle 0)")  # fmt: skip
-    live.set_defaults(run=_live)
+    rig = p.add_argument_group("rig")
+    rig.add_argument(
+        "--simulate",
+        action="store_true",
+        help="a simulated fingertip on a virtual bus, simulated axes",
+    )
+    rig.add_argument("--interface", help="the fingertip's python-can interface (socketcan...)")
+    rig.add_argument("--channel", help="its channel (can0, ...)")
+    rig.add_argument("--rcx", metavar="URL", help="serial port of the RCX controller")
+    rig.add_argument("--speed", type=int, default=20, help="RCX speed, %% of its top (20)")
+    rig.add_argument(
+        "--nxt-port", default="A", choices=["A", "B", "C"], help="NXT motor port of the tapper (A)"
+    )
+    rig.add_argument("--board", type=int, default=14, help="skin board id (14)")
+    rig.add_argument("--triangle", type=int, default=0, help="skin triangle id (0)")
+    rig.add_argument(
+        "--faults",
+        type=float,
+        default=0.0,
+        metavar="RATE",
+        help="--simulate: fraction of frames spoilt on purpose (0)",
+    )
+    _add_perception_arguments(p, defaults=True)
+    p.add_argument("--decisions", type=int, default=36, help="decisions to take (36)")
+    p.add_argument("--max-taps", type=int, default=50, help="cap on taps per decision (50)")
+    p.add_argument("--session", metavar="DIR", help="where to record (sessions/<time>)")
+    p.add_argument("--seed", type=int, default=0, help="--simulate: seed of the taps (0)")
+    p.add_argument(
+        "--object",
+        default="circle",
+        choices=sorted(OBJECTS),
+        help="the object on the table: simulated, and its perimeter sets the step "
+        "along the contour (circle)",
+    )
+    p.add_argument(
+        "--start",
+        type=float,
+        nargs=2,
+        metavar=("X_MM", "Y_MM"),
+        help="where to start (default: where the rig stands; simulated: the "
+        "object's edge at polar angle 0)",
+    )
+    p.set_defaults(run=_live)
 
-    replay = commands.add_parser("replay", help="rerun online inference on a recorded session")
-    replay.add_argument("session", help="a session directory written by palpate live")
-    _add_perception_arguments(replay, defaults=False)
-    replay.set_defaults(run=_replay)
 
+def _replay_parser(commands) -> None:
+    p = commands.add_parser("replay", help="rerun online inference on a recorded session")
+    p.add_argument("session", help="a session directory written by palpate live")
+    _add_perception_arguments(p, defaults=False)
+    p.set_defaults(run=_replay)
+
+
+def _dataset_parser(commands) -> None:
     dataset = commands.add_parser("dataset", help="simulate, inspect and plot tap datasets")
     actions = dataset.add_subparsers(dest="action", required=True)
+    p = actions.add_parser("simulate", help="collect train.nc and test.nc, simulated")
+    p.add_argument("--out", required=True, help="directory to write train.nc and test.nc")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    p.set_defaults(run=_dataset_simulate)
+    p = actions.add_parser("info", help="summarise a dataset file")
+    p.add_argument("path")
+    p.set_defaults(run=_dataset_info)
+    p = actions.add_parser("plot", help="taxel pressures along the band (paper's Figure 3)")
+    p.add_argument("path")
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument(
+        "--orientations",
+        type=float,
+        nargs="+",
+        default=[0.0, 80.0, 160.0],
+        metavar="DEG",
+        help="orientations to draw (default 0 80 160)",
+    )
+    p.set_defaults(run=_dataset_plot)
 
-    simulate = actions.add_parser("simulate", help="collect train.nc and test.nc, simulated")
-    simulate.add_argument("--out", required=True, help="directory to write train.nc and test.nc")
-    simulate.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
-    simulate.set_defaults(run=_dataset_simulate)
 
-    info = actions.add_parser("info", help="summarise a dataset file")
-    info.add_argument("path")
-    info.set_defaults(run=_dataset_info)
-
-    plot = actions.add_parser("plot", help="taxel pressures along the band (paper's Figure 3)")
-    plot.add_argument("path")
-    plot.add_argument("--out", required=True, help="PNG file to write")
-    plot.add_argument("--orientations", type=float, nargs="+", default=[0.0, 80.0, 160.0],
-                      metavar="DEG", help="orientations to draw (default 0 80 160)")  # fmt: skip
-    plot.set_defaults(run=_dataset_plot)
-
+def _likelihood_parser(commands) -> None:
     likelihood = commands.add_parser("likelihood", help="fit and compare likelihoods")
     actions = likelihood.add_subparsers(dest="action", required=True)
-    compare = actions.add_parser("compare", help="held-out log-likelihood and one-tap errors")
-    compare.add_argument("--train", required=True, help="training dataset (.nc)")
-    compare.add_argument("--test", required=True, help="test dataset (.nc)")
-    compare.add_argument(
+    p = actions.add_parser("compare", help="held-out log-likelihood and one-tap errors")
+    p.add_argument("--train", required=True, help="training dataset (.nc)")
+    p.add_argument("--test", required=True, help="test dataset (.nc)")
+    p.add_argument(
         "--likelihoods",
         nargs="+",
         default=list(LIKELIHOODS),
         metavar="NAME",
         help=f"likelihoods to compare (default: {' '.join(LIKELIHOODS)})",
     )
-    compare.add_argument("--out", default=".", help="directory for likelihoods.csv and .json")
-    compare.add_argument("--quiet", action="store_true", help="no progress bar")
-    compare.set_defaults(run=_likelihood_compare)
-    fit = actions.add_parser("fit", help="fit a likelihood and save its parameters (.npz)")
-    fit.add_argument("--likelihood", default="histogram", choices=sorted(LIKELIHOODS))
-    fit.add_argument("--train", help="training dataset (.nc; default: the built-in one)")
-    fit.add_argument("--out", required=True, help="parameter file to write (.npz)")
-    fit.set_defaults(run=_likelihood_fit)
-    return parser
+    p.add_argument("--out", default=".", help="directory for likelihoods.csv and .json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_likelihood_compare)
+    p = actions.add_parser("fit", help="fit a likelihood and save its parameters (.npz)")
+    _add_likelihood_argument(p, "histogram", " (histogram)")
+    p.add_argument("--train", help="training dataset (.nc; default: the built-in one)")
+    p.add_argument("--out", required=True, help="parameter file to write (.npz)")
+    p.set_defaults(run=_likelihood_fit)
+
+
+def _add_monte_carlo_arguments(parser, *, runs: int, per: str, out: str) -> None:
+    """How many runs, their seed, where the output goes, and whether to show progress."""
+    parser.add_argument("--runs", type=int, default=runs, help=f"runs per {per} ({runs})")
+    parser.add_argument("--decisions", type=int, default=72, help="decisions per run (72)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the runs (0)")
+    parser.add_argument("--out", default=out, help=f"output directory ({out})")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _add_likelihood_argument(parser, default, suffix: str) -> None:
+    parser.add_argument(
+        "--likelihood",
+        default=default,
+        choices=sorted(LIKELIHOODS),
+        help="likelihood, the paper's histogram or another" + suffix,
+    )
+
+
+def _add_model_arguments(parser, defaults: bool) -> None:
+    """The likelihood and the adaptive strategies' learners; without defaults they fall back
+    on a recorded session's."""
+    pick = (lambda value: value) if defaults else (lambda value: None)
+    recorded = "" if defaults else " (default: as recorded)"
+    _add_likelihood_argument(parser, pick("histogram"), recorded or " (histogram)")
+    parser.add_argument(
+        "--forward",
+        default=pick("paper"),
+        choices=sorted(FORWARD_MODELS),
+        help="how the adaptive strategies learn Delta: paper (PIG, Eq. 14-18) "
+        "or bayes (Dirichlet-categorical)" + (recorded or " (paper)"),
+    )
+    parser.add_argument(
+        "--confidence",
+        default=pick("paper"),
+        choices=sorted(CONFIDENCES),
+        help="their confidence alpha: paper (Eq. 19-22) or dbn (a dynamic "
+        "Bayesian network)" + (recorded or " (paper)"),
+    )
 
 
 def _add_perception_arguments(parser, defaults: bool) -> None:
-    """Perception's arguments; without defaults they fall back on a recorded session's."""
+    """Online perception's arguments; without defaults they fall back on a recorded
+    session's."""
     pick = (lambda value: value) if defaults else (lambda value: None)
     recorded = "" if defaults else " (default: as recorded)"
-    parser.add_argument("--likelihood", default=pick("histogram"), choices=sorted(LIKELIHOODS),
-                        help="likelihood" + (recorded or " (histogram)"))  # fmt: skip
-    parser.add_argument("--params", metavar="FILE", default=None,
-                        help="fitted parameters (palpate likelihood fit); default: fit to the "
-                        "built-in training set" + recorded)  # fmt: skip
-    parser.add_argument("--strategy", default=pick("weighted_prior"), choices=list(STRATEGIES),
-                        help="strategy" + (recorded or " (weighted_prior)"))  # fmt: skip
-    parser.add_argument("--forward", default=pick("paper"), choices=sorted(FORWARD_MODELS),
-                        help="their forward model" + (recorded or " (paper)"))  # fmt: skip
-    parser.add_argument("--confidence", default=pick("paper"), choices=sorted(CONFIDENCES),
-                        help="their confidence" + (recorded or " (paper)"))  # fmt: skip
-    parser.add_argument("--threshold", type=float, default=pick(0.5), metavar="BETA",
-                        help="belief threshold" + (recorded or " (0.5)"))  # fmt: skip
+    _add_model_arguments(parser, defaults)
+    parser.add_argument(
+        "--params",
+        metavar="FILE",
+        default=None,
+        help="fitted parameters (palpate likelihood fit); default: fit to the "
+        "built-in training set" + recorded,
+    )
+    parser.add_argument(
+        "--strategy",
+        default=pick("weighted_prior"),
+        choices=list(STRATEGIES),
+        help="strategy" + (recorded or " (weighted_prior)"),
+    )
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        default=pick(0.5),
+        metavar="BETA",
+        help="belief threshold" + (recorded or " (0.5)"),
+    )
+
+
+def _add_bayes_argument(parser) -> None:
+    from palpate.analysis.report import BAYES_RUNS
+
+    parser.add_argument(
+        "--bayes-runs",
+        type=int,
+        default=BAYES_RUNS,
+        metavar="N",
+        help=f"runs the Bayesian comparison reads ({BAYES_RUNS}; 0: none)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,7 +11,7 @@ from palpate.analysis import bayes, calibration
 from palpate.analysis.calibration import CALIBRATION_THRESHOLDS
 from palpate.cli import main
 from palpate.io import datasets
-from palpate.io.live import read_session
+from palpate.io.session import read_session
 from tests.analysis.synthetic import calibration_curves
 
 
@@ -155,7 +155,7 @@ def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert main(["reproduce", "--strategies", "active,greedy", "--quiet", "--runs", "1"]) == 2
     assert "unknown strategy 'greedy'" in capsys.readouterr().err
     assert main(["reproduce", "--bayes-runs", "-1", "--quiet", "--runs", "1"]) == 2
-    assert "--bayes-runs must be >= 0" in capsys.readouterr().err
+    assert "bayes_runs must be >= 0" in capsys.readouterr().err
 
 
 def test_live_simulate_then_replay(default_pair, tmp_path, capsys):

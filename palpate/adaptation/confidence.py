@@ -21,6 +21,12 @@ import numpyro.distributions as dist
 from jax.scipy.special import logsumexp
 from numpyro.contrib.funsor import markov
 
+from palpate.registry import Registry
+from palpate.types import Array, Float, Int
+
+Angles = Float[Array, "*batch n_angles"]
+"""Log-probabilities over the angle classes."""
+
 __all__ = [
     "CONFIDENCES",
     "ConfidenceState",
@@ -37,8 +43,8 @@ class ConfidenceState(NamedTuple):
     count: predictions assessed so far (tau).
     """
 
-    alpha: jnp.ndarray
-    count: jnp.ndarray
+    alpha: Float[Array, ""]
+    count: Int[Array, ""]
 
 
 def _state(alpha):
@@ -59,7 +65,10 @@ class PaperConfidence(NamedTuple):
     def init(self) -> ConfidenceState:
         return _state(0.0)
 
-    def assess(self, state: ConfidenceState, log_predict, log_prior, log_posterior):
+    def assess(self, state: ConfidenceState, log_predict: Angles, log_prior: Angles,
+               log_posterior: Angles) -> ConfidenceState:  # fmt: skip
+        """The confidence after a decision whose prediction was ``log_predict``, from
+        ``log_prior`` (the decision's) to ``log_posterior``, angle log-probabilities."""
         del log_prior  # Eq. 20 compares the prediction with the posterior alone
         tau = state.count + 1.0
         xi = (tau - 1) / tau * jnp.exp(log_predict) + jnp.exp(log_posterior) / tau
@@ -68,7 +77,7 @@ class PaperConfidence(NamedTuple):
         return ConfidenceState(alpha, state.count + 1)
 
 
-def angle_evidence(log_prior, log_posterior):
+def angle_evidence(log_prior: Angles, log_posterior: Angles) -> Angles:
     """What a decision's taps say about its angle, ``log P(z | v)`` up to a constant: the
     posterior over the prior it started from (``-inf`` where the prior ruled an angle out)."""
     return jnp.where(jnp.isneginf(log_prior), -jnp.inf, log_posterior - log_prior)
@@ -94,27 +103,30 @@ class DbnConfidence(NamedTuple):
     def init(self) -> ConfidenceState:
         return _state(self.initial)
 
-    def angle_given_reliable(self, log_predict):
+    def angle_given_reliable(self, log_predict: Angles) -> Angles:
         """``log P(true angle | reliable)`` ``[..., L]``: ``hit`` on ``v*``, the rest uniform."""
         n = log_predict.shape[-1]
         top = jax.nn.one_hot(jnp.argmax(log_predict, -1), n)
         return jnp.log(self.hit * top + (1 - self.hit) / n)
 
-    def evidence(self, log_predict, log_prior, log_posterior):
+    def evidence(self, log_predict: Angles, log_prior: Angles, log_posterior: Angles
+                 ) -> tuple[Float[Array, "*batch"], Float[Array, "*batch"]]:  # fmt: skip
         """``log p(z | reliable)``, ``log p(z | unreliable)`` up to a shared constant."""
         log_evidence = angle_evidence(log_prior, log_posterior)
         reliable = logsumexp(self.angle_given_reliable(log_predict) + log_evidence)
         unreliable = logsumexp(log_evidence) - jnp.log(log_evidence.shape[-1])
         return reliable, unreliable
 
-    def assess(self, state: ConfidenceState, log_predict, log_prior, log_posterior):
+    def assess(self, state: ConfidenceState, log_predict: Angles, log_prior: Angles,
+               log_posterior: Angles) -> ConfidenceState:  # fmt: skip
         reliable, unreliable = self.evidence(log_predict, log_prior, log_posterior)
         odds = jnp.log(state.alpha) + reliable - jnp.log1p(-state.alpha) - unreliable
         filtered = jnp.exp(-jnp.logaddexp(0.0, -odds))  # P(r_tau = reliable | taps)
         alpha = (1 - self.renew) * filtered + self.renew * self.initial
         return ConfidenceState(alpha, state.count + 1)
 
-    def model(self, log_predicts, log_evidences):
+    def model(self, log_predicts: Float[Array, "T n_angles"],
+              log_evidences: Float[Array, "T n_angles"]) -> None:  # fmt: skip
         """The network as a numpyro program over ``T`` decisions.
 
         Args:
@@ -134,11 +146,9 @@ class DbnConfidence(NamedTuple):
             numpyro.factor(f"taps_{t}", log_evidences[t][angle])
 
 
-CONFIDENCES = {"paper": PaperConfidence, "dbn": DbnConfidence}
+CONFIDENCES = Registry("confidence", {"paper": PaperConfidence, "dbn": DbnConfidence})
 
 
 def confidence_named(name: str):
     """A confidence with default settings by name: one of `CONFIDENCES`."""
-    if name not in CONFIDENCES:
-        raise ValueError(f"unknown confidence {name!r}; choose one of {sorted(CONFIDENCES)}")
-    return CONFIDENCES[name]()
+    return CONFIDENCES.make(name)

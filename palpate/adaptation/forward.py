@@ -21,6 +21,8 @@ from jax.scipy.special import logsumexp
 
 from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassSpace
+from palpate.registry import Registry
+from palpate.types import Array, ArrayLike, Float, Int
 
 __all__ = [
     "FORWARD_MODELS",
@@ -54,7 +56,9 @@ def _rolled(values):
     return values[index]
 
 
-def shift_divergences(log_previous, log_current):
+def shift_divergences(
+    log_previous: Float[Array, " n_angles"], log_current: Float[Array, " n_angles"]
+) -> Float[Array, " n_angles"]:
     """Eq. 15 for every candidate shift: ``D[d] = KL(current || roll(previous, d))``, the
     information that would have been lost had the forward model predicted with shift ``d``.
 
@@ -69,7 +73,7 @@ def shift_divergences(log_previous, log_current):
     return jnp.sum(terms, axis=-1)  # 0 log 0 = 0: an angle ruled out adds nothing
 
 
-def signed_shift(shift, n_angles: int):
+def signed_shift(shift: Int[ArrayLike, "*n"], n_angles: int) -> Int[ArrayLike, "*n"]:
     """A roll index ``0..L-1`` as a signed number of angle classes in ``(-L/2, L/2]``."""
     half = n_angles // 2
     return (shift + half - 1) % n_angles - half + 1
@@ -137,18 +141,17 @@ class BayesForward(NamedTuple):
         return jnp.argmax(state.log_weights)
 
 
-FORWARD_MODELS = {"paper": PigForward, "bayes": BayesForward}
+FORWARD_MODELS = Registry("forward model", {"paper": PigForward, "bayes": BayesForward})
 
 
 def forward_named(name: str):
     """A forward-model learner with default settings by name: one of `FORWARD_MODELS`."""
-    if name not in FORWARD_MODELS:
-        raise ValueError(f"unknown forward model {name!r}; choose one of {sorted(FORWARD_MODELS)}")
-    return FORWARD_MODELS[name]()
+    return FORWARD_MODELS.make(name)
 
 
 @partial(jax.jit, static_argnames="classes")
-def predict(log_posterior, shift_probs, classes: ClassSpace = ClassSpace()):
+def predict(log_posterior: Float[Array, " n_classes"], shift_probs: Float[Array, " n_angles"],
+            classes: ClassSpace = ClassSpace()) -> Float[Array, " n_classes"]:  # fmt: skip
     """Eq. 13 under uncertainty about the shift: the angle belief rolled by each shift,
     ``sum_d shift_probs[d] P(v - d | z)``, and a uniform position.
 

@@ -13,6 +13,7 @@ it adapted (`Adaptation`). Both return the updated state.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, NamedTuple, Protocol
 
 import jax
@@ -29,6 +30,8 @@ from palpate.adaptation.forward import (
 )
 from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassSpace
+from palpate.registry import Registry
+from palpate.types import Array, Float, Int, Scalar
 
 __all__ = [
     "STRATEGIES",
@@ -51,9 +54,9 @@ class Adaptation(NamedTuple):
         predicted_angle: the prediction's most probable angle class ``v*``.
     """
 
-    delta: jnp.ndarray
-    alpha: jnp.ndarray
-    predicted_angle: jnp.ndarray
+    delta: Float[Array, ""]
+    alpha: Float[Array, ""]
+    predicted_angle: Int[Array, ""]
 
 
 NO_ADAPTATION = Adaptation(np.float32(np.nan), np.float32(np.nan), np.int32(-1))
@@ -64,11 +67,12 @@ class Strategy(Protocol):
 
     def init(self, classes: ClassSpace) -> Any: ...
 
-    def prior(self, state, classes: ClassSpace) -> tuple[jnp.ndarray, Any]:
+    def prior(self, state, classes: ClassSpace) -> tuple[Float[Array, " n_classes"], Any]:
         """``(log prior [n_classes], state)`` at the start of a decision."""
         ...
 
-    def conclude(self, state, log_posterior, classes: ClassSpace):
+    def conclude(self, state, log_posterior: Float[Array, " n_classes"], classes: ClassSpace
+                 ) -> tuple[Float[Array, " n_classes"], Any, Adaptation]:  # fmt: skip
         """``(log posterior to decide on [n_classes], next state, Adaptation)``."""
         ...
 
@@ -88,7 +92,7 @@ class Active(NamedTuple):
         return log_posterior, state, NO_ADAPTATION
 
 
-def mix(alpha, log_p, log_q):
+def mix(alpha: Scalar, log_p: Float[Array, "*n"], log_q: Float[Array, "*n"]) -> Float[Array, "*n"]:
     """``log(alpha p + (1 - alpha) q)`` (Eq. 11-12) of log-probabilities."""
     return jnp.logaddexp(jnp.log(alpha) + log_p, jnp.log1p(-alpha) + log_q)
 
@@ -179,16 +183,18 @@ class Weighted(NamedTuple):
         return decision, next_state, record
 
 
-STRATEGIES = {"active": None, "weighted_prior": "prior", "weighted_posterior": "posterior"}
-"""Strategy names, with what each weighs (None: nothing, active perception)."""
+STRATEGIES = Registry("strategy", {
+    "active": lambda forward, confidence: Active(),
+    "weighted_prior": partial(Weighted, "weighted_prior", "prior"),
+    "weighted_posterior": partial(Weighted, "weighted_posterior", "posterior"),
+})  # fmt: skip
+"""Strategies by name, each a factory of ``(forward, confidence)`` (what the adaptive ones learn
+Delta with and weigh it by; active perception uses neither)."""
 
 
 def strategy_named(name: str, forward: str = "paper", confidence: str = "paper") -> Strategy:
     """A strategy by name, one of `STRATEGIES`; the adaptive ones learn Delta with the
     ``forward`` learner (``paper`` or ``bayes``) and weigh it by the ``confidence`` (``paper`` or
     ``dbn``)."""
-    if name not in STRATEGIES:
-        raise ValueError(f"unknown strategy {name!r}; choose one of {sorted(STRATEGIES)}")
-    forward, confidence = forward_named(forward), confidence_named(confidence)
-    weigh = STRATEGIES[name]
-    return Active() if weigh is None else Weighted(name, weigh, forward, confidence)
+    make = STRATEGIES[name]  # the strategy's name is checked first
+    return make(forward_named(forward), confidence_named(confidence))

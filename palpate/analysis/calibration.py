@@ -18,6 +18,7 @@ The adaptive strategies are never looked at here: Figures 7-9 stay a prediction.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -27,12 +28,14 @@ import xarray as xr
 from scipy import optimize, stats
 from tqdm.auto import tqdm
 
+from palpate.analysis.figures import plot_calibration
 from palpate.analysis.paper import ANCHORS
+from palpate.analysis.report import markdown_table
 from palpate.exploration import DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
 from palpate.io import datasets
-from palpate.io.fingertip import FingertipParams
 from palpate.models import HistogramLikelihood
+from palpate.world.fingertip import FingertipParams
 
 __all__ = [
     "CALIBRATION_THRESHOLDS",
@@ -46,6 +49,7 @@ __all__ = [
     "objective",
     "session_ablation",
     "world",
+    "write_calibration",
 ]
 
 CALIBRATION_THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 0.99)
@@ -306,3 +310,30 @@ def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed:
                          **{k: float(m[k]) for k in ("angle_error_deg", "position_error_mm",
                                                      "taps", "capped", "lost")}})  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int = 72,
+                      seed: int = 0, command: str | None = None) -> Path:  # fmt: skip
+    """Write what `calibrate` found to ``out``: the tables (``parameters.csv``, ``anchors.csv``,
+    ``history.csv``), the session ablation at the same Monte Carlo size (``sessions.csv``,
+    `session_ablation`), Figure ``calibration.png`` and ``index.md``. Returns its path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("parameters", "anchors", "history"):
+        getattr(found, name).to_csv(out / f"{name}.csv", index=False)
+    ablation = session_ablation(found.values, runs=runs, decisions=decisions, seed=seed,
+                                measured=found.curves)  # fmt: skip
+    ablation.to_csv(out / "sessions.csv", index=False)
+    plot_calibration(found.curves, ANCHORS).savefig(out / "calibration.png", dpi=110)
+    index = out / "index.md"
+    index.write_text(
+        f"# Calibration\n\n`{command or 'palpate calibrate'}`: {len(found.history)} worlds, "
+        f"{runs} runs of {decisions} decisions each, common random numbers (seed {seed}).\n\n"
+        f"## Free parameters\n\n{markdown_table(found.parameters, index=False)}\n\n"
+        f"## The paper's Figure 5 anchors\n\n{markdown_table(found.anchors, index=False)}\n\n"
+        "![calibration](calibration.png)\n\n## What the differences between sessions cost\n\n"
+        "Active perception at the calibrated values, with each session spread set to zero in "
+        "turn, and with train and test from one session:\n\n"
+        f"{markdown_table(ablation.round(3), index=False)}\n"
+    )  # fmt: skip
+    return index

@@ -28,12 +28,18 @@ from palpate.analysis.figures import (
 from palpate.analysis.paper import lost_summary, next_to_paper
 from palpate.analysis.tradeoff import excess_error, taps_to_reach
 
-__all__ = ["markdown_table", "write_report"]
+__all__ = ["BAYES_RUNS", "check_bayes_runs", "markdown_table", "write_report"]
 
 PACKAGES = ("palpate", "jax", "numpyro", "funsor", "arviz", "statsmodels", "scipy", "xarray",
             "numpy", "pandas", "matplotlib")  # fmt: skip
 LABELS = {"angle_error_deg": "angle error (deg)", "position_error_mm": "position error (mm)"}
 BAYES_RUNS = 100
+
+
+def check_bayes_runs(bayes_runs: int | None) -> None:
+    """ValueError unless ``bayes_runs`` (`write_report`'s) is None or >= 0."""
+    if bayes_runs is not None and bayes_runs < 0:
+        raise ValueError(f"bayes_runs must be >= 0 (0: no Bayesian comparison), got {bayes_runs}")
 
 
 def _commit() -> str:
@@ -117,6 +123,7 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     Returns:
         the path of ``index.md``.
     """
+    check_bayes_runs(bayes_runs)
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

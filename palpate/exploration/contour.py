@@ -1,12 +1,11 @@
 """Active perception and contour following for one run (Eq. 1-10, the paper's Figure 4).
 
-A run is a sequence of decisions from a random start near the edge. Each starts from the
-strategy's prior and ends with the strategy's conclusion. Within a decision the sensor
-taps until the largest angle marginal exceeds the threshold (or ``max_taps``); between taps it is
-repositioned by ``u_fix - u_hat`` position classes along the estimated edge normal (Eq. 9-10) and
-the belief's position axis is shifted by that move (the filter's transition). After a decision it
-steps ``step_mm`` along the perceived edge's tangent (counter-clockwise). Pure and jittable:
-experiments vmap it over runs.
+A run is a sequence of decisions from a random start near the edge, each driven through the
+kernel of `palpate.exploration.perception`: the strategy's prior, taps until the largest angle
+marginal exceeds the threshold (or ``max_taps``) with the sensor repositioned by ``u_fix - u_hat``
+position classes along the estimated edge normal between them (Eq. 9-10), and the strategy's
+conclusion. After a decision the sensor steps ``step_mm`` along the perceived edge's tangent
+(counter-clockwise). Pure and jittable: experiments vmap it over runs.
 """
 
 from __future__ import annotations
@@ -17,9 +16,23 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from palpate.exploration.objects import EdgePose
-from palpate.inference.filtering import extend_belief, filter_step, fold_belief, map_estimate
+from palpate.adaptation.strategies import Strategy
+from palpate.exploration.perception import Perception, PerceptionState, active_perception, unit
+from palpate.inference.evidence import tap_until
 from palpate.models.classes import ClassSpace
+from palpate.types import (
+    XY,
+    Array,
+    ArrayLike,
+    Bool,
+    Float,
+    Int,
+    IntScalar,
+    Observe,
+    PRNGKeyArray,
+    Scalar,
+)
+from palpate.world.objects import Contour, EdgePose
 
 __all__ = [
     "START_SPREAD_MM",
@@ -27,7 +40,6 @@ __all__ = [
     "follow_contour",
     "follow_edges",
     "following_defaults",
-    "perception_step",
     "start_position",
     "tangent_step",
 ]
@@ -47,30 +59,25 @@ class DecisionRecord(NamedTuple):
             one, 0 where not, NaN where the strategy made no prediction.
     """
 
-    angle_class: jnp.ndarray
-    position_class: jnp.ndarray
-    true_angle_class: jnp.ndarray
-    true_position_class: jnp.ndarray
-    true_angle_deg: jnp.ndarray
-    true_offset_mm: jnp.ndarray
-    taps: jnp.ndarray
-    decided: jnp.ndarray
-    x_mm: jnp.ndarray
-    y_mm: jnp.ndarray
-    delta: jnp.ndarray
-    alpha: jnp.ndarray
-    prediction_correct: jnp.ndarray
-
-
-def _unit(angle_deg):
-    a = jnp.deg2rad(angle_deg)
-    return jnp.stack([jnp.cos(a), jnp.sin(a)])
+    angle_class: Int[Array, " n_decisions"]
+    position_class: Int[Array, " n_decisions"]
+    true_angle_class: Int[Array, " n_decisions"]
+    true_position_class: Int[Array, " n_decisions"]
+    true_angle_deg: Float[Array, " n_decisions"]
+    true_offset_mm: Float[Array, " n_decisions"]
+    taps: Int[Array, " n_decisions"]
+    decided: Bool[Array, " n_decisions"]
+    x_mm: Float[Array, " n_decisions"]
+    y_mm: Float[Array, " n_decisions"]
+    delta: Float[Array, " n_decisions"]
+    alpha: Float[Array, " n_decisions"]
+    prediction_correct: Float[Array, " n_decisions"]
 
 
 START_SPREAD_MM = 4.434047577735392
 
 
-def start_position(key, contour, spread_mm: float = START_SPREAD_MM):
+def start_position(key: PRNGKeyArray, contour: Contour, spread_mm: float = START_SPREAD_MM) -> XY:
     """A random start: a uniform point of the edge, then a uniform offset within ``spread_mm``
     of it along the normal. The paper says only that the start is random; the default is fitted
     with the simulated world (`palpate.analysis.calibration`), a little wider than the central
@@ -79,37 +86,10 @@ def start_position(key, contour, spread_mm: float = START_SPREAD_MM):
     edge = jnp.stack(contour.boundary(jax.random.uniform(k_where)))
     normal = contour.edge_pose(edge[0], edge[1]).angle_deg
     offset = jax.random.uniform(k_depth, minval=-spread_mm, maxval=spread_mm)
-    return edge + offset * _unit(normal)
+    return edge + offset * unit(normal)
 
 
-def perception_step(log_belief, belief, move, xy, log_lik, threshold, *, classes: ClassSpace,
-                    u_fix: int):  # fmt: skip
-    """One tap of active perception: the filter (shift by the last ``move``, then Bayes with
-    ``log_lik``), the decision rule (Eq. 8) and the next move (Eq. 9-10), ``u_fix -`` the most
-    probable position along the estimated normal (past the band's ends too), none once decided.
-
-    Args:
-        log_belief, belief: the tracked belief (`palpate.inference.extend_belief`),
-            ``[n_angles * n_tracked]``.
-        move: the move made since the last tap (position classes); xy: where the tap was,
-            ``[2]``; log_lik: the tap's ``[n_classes]``.
-
-    Returns:
-        ``(log_belief, belief, move, xy, crossed)``: the tracked posterior (log and
-        probabilities), the move, the position to tap next, whether the threshold was crossed.
-    """
-    log_belief, belief, position_probs, angle_probs = filter_step(
-        log_belief, belief, move, log_lik, classes
-    )
-    crossed = angle_probs.max() > threshold  # Eq. 8
-    angle = jnp.argmax(angle_probs)  # Eq. 8-9
-    position = jnp.argmax(position_probs) - classes.margin
-    move = jnp.where(crossed, 0, u_fix - position)  # Eq. 10
-    xy = xy + move * classes.position_step_mm * _unit(angle * classes.angle_step_deg)
-    return log_belief, belief, move, xy, crossed
-
-
-def following_defaults(contour, classes: ClassSpace, step_mm: float | None = None,
+def following_defaults(contour: Contour, classes: ClassSpace, step_mm: float | None = None,
                        u_fix: int | None = None) -> tuple[float, int]:  # fmt: skip
     """``(step_mm, u_fix)`` with the defaults filled in: a step of one angle class of the
     contour's perimeter, and the position class that holds the edge."""
@@ -117,76 +97,69 @@ def following_defaults(contour, classes: ClassSpace, step_mm: float | None = Non
     return step_mm, int(classes.position_class_of(classes.edge_mm)) if u_fix is None else u_fix
 
 
-def tangent_step(xy, angle_class, step_mm: float, classes: ClassSpace):
+def tangent_step(xy: XY, angle_class: IntScalar, step_mm: float, classes: ClassSpace) -> XY:
     """The position ``step_mm`` along the tangent of an edge whose normal is ``angle_class``
     (counter-clockwise): where contour following goes after a decision."""
-    return xy + step_mm * _unit(angle_class * classes.angle_step_deg + 90.0)
+    return xy + step_mm * unit(angle_class * classes.angle_step_deg + 90.0)
 
 
-def _perceive(key, threshold, log_prior, xy, *, pose_at, observe, classes: ClassSpace,
-              max_taps: int, u_fix: int):  # fmt: skip
-    """One decision of active perception from ``xy``: `perception_step` at every tap until the
-    threshold is crossed or ``max_taps``.
+class _Taps(NamedTuple):
+    """The loop state of one decision's taps: the kernel's state and the pose of the last tap
+    (what the decision is scored against)."""
 
-    Returns:
-        ``(taps, log_posterior, xy, crossed, pose)`` at the last tap, the posterior over the
-        classes (`palpate.inference.fold_belief`).
-    """
+    state: PerceptionState
+    pose: EdgePose
 
-    def tap_step(state):
-        t, log_belief, belief, xy, move, _, pose = state
-        pose = pose_at(xy)
-        log_lik = observe(jax.random.fold_in(key, t), pose.angle_deg, pose.offset_mm)
-        log_belief, belief, move, xy, crossed = perception_step(
-            log_belief, belief, move, xy, log_lik, threshold, classes=classes, u_fix=u_fix
-        )
-        return t + 1, log_belief, belief, xy, move, crossed, pose
 
-    def running(state):
-        t, *_, crossed, _ = state
-        return (t < max_taps) & ~crossed
+def _perceive(key, threshold, state, *, kernel: Perception, pose_at, observe,
+              max_taps: int) -> _Taps:  # fmt: skip
+    """One decision's taps: ``kernel.tap`` at the pose of each until the threshold is crossed or
+    ``max_taps`` (`palpate.inference.tap_until`)."""
 
-    init = (0, *extend_belief(log_prior, classes), xy, 0, False, pose_at(xy))
-    taps, log_posterior, _, xy, _, crossed, pose = jax.lax.while_loop(running, tap_step, init)
-    return taps, fold_belief(log_posterior, classes), xy, crossed, pose
+    def tap(loop: _Taps) -> _Taps:
+        pose = pose_at(loop.state.xy)
+        log_lik = observe(jax.random.fold_in(key, loop.state.evidence.taps), pose.angle_deg,
+                          pose.offset_mm)  # fmt: skip
+        return _Taps(kernel.tap(loop.state, log_lik, threshold), pose)
+
+    return tap_until(tap, _Taps(state, pose_at(state.xy)), max_taps=max_taps,
+                     evidence=lambda loop: loop.state.evidence)  # fmt: skip
 
 
 def _decisions(key, threshold, targets, start, *, pose_of, next_xy, strategy,
-               classes: ClassSpace, **perceive) -> DecisionRecord:  # fmt: skip
-    """Decisions scanned over ``targets``, one each: the strategy's prior, active perception at
-    ``pose_of(target)``, the strategy's conclusion, then ``next_xy`` for the next one."""
+               classes: ClassSpace, u_fix: int, **perceive) -> DecisionRecord:  # fmt: skip
+    """Decisions scanned over ``targets``, one each: the kernel's prior, its taps at
+    ``pose_of(target)``, its conclusion, then ``next_xy`` for the next one."""
+    kernel = active_perception(strategy, classes, u_fix=u_fix)
 
     def decision(carry, indexed):
         index, target = indexed
         xy, strategy_state = carry
-        log_prior, strategy_state = strategy.prior(strategy_state, classes)
-        taps, log_posterior, xy, crossed, pose = _perceive(
-            jax.random.fold_in(key, index), threshold, log_prior, xy,
-            pose_at=partial(pose_of, target), classes=classes, **perceive,
-        )  # fmt: skip
-        belief, strategy_state, adaptation = strategy.conclude(strategy_state, log_posterior,
-                                                               classes)  # fmt: skip
-        angle, position = map_estimate(belief, classes)
+        state, strategy_state = kernel.prior(strategy_state, xy)
+        state, pose = _perceive(jax.random.fold_in(key, index), threshold, state, kernel=kernel,
+                                pose_at=partial(pose_of, target), **perceive)  # fmt: skip
+        strategy_state, (angle, position, adaptation) = kernel.conclude(strategy_state, state)
         true_angle = classes.angle_class_of(pose.angle_deg)
+        xy = state.xy
         record = DecisionRecord(
             angle, position, true_angle,
             classes.position_class_of(pose.offset_mm + classes.edge_mm),
-            pose.angle_deg, pose.offset_mm, taps, crossed, xy[0], xy[1],
-            adaptation.delta, adaptation.alpha,
+            pose.angle_deg, pose.offset_mm, state.evidence.taps, state.evidence.crossed,
+            xy[0], xy[1], adaptation.delta, adaptation.alpha,
             jnp.where(adaptation.predicted_angle < 0, jnp.nan,
                       adaptation.predicted_angle == true_angle).astype(jnp.float32),
         )  # fmt: skip
         return (next_xy(xy, angle, target), strategy_state), record
 
     n = jax.tree.leaves(targets)[0].shape[0]
-    carry = (start, strategy.init(classes))
-    _, records = jax.lax.scan(decision, carry, (jnp.arange(n), targets))
+    _, records = jax.lax.scan(decision, (start, kernel.init()), (jnp.arange(n), targets))
     return records
 
 
 def follow_contour(
-    key, threshold, *, observe, strategy, contour, classes: ClassSpace, n_decisions: int,
-    max_taps: int, step_mm: float, u_fix: int, start_spread_mm: float = START_SPREAD_MM
+    key: PRNGKeyArray, threshold: Scalar, *, observe: Observe, strategy: Strategy,
+    contour: Contour, classes: ClassSpace, n_decisions: int, max_taps: int, step_mm: float,
+    u_fix: int, start_spread_mm: float = START_SPREAD_MM
 ) -> DecisionRecord:  # fmt: skip
     """One run of ``n_decisions`` decisions at one belief threshold.
 
@@ -210,8 +183,9 @@ def follow_contour(
 
 
 def follow_edges(
-    key, threshold, angles_deg, *, observe, strategy, classes: ClassSpace, max_taps: int,
-    u_fix: int, start_offset_mm: float = 0.0
+    key: PRNGKeyArray, threshold: Scalar, angles_deg: Float[ArrayLike, " n_decisions"], *,
+    observe: Observe, strategy: Strategy, classes: ClassSpace, max_taps: int, u_fix: int,
+    start_offset_mm: float = 0.0
 ) -> DecisionRecord:  # fmt: skip
     """Decisions on a sequence of straight edges, one per decision, whose normals point at
     ``angles_deg`` ``[n_decisions]``: a traversal with any angle sequence (a constant turn, random
@@ -222,14 +196,14 @@ def follow_edges(
 
     def pose_of(target, xy):
         angle, _ = target
-        return EdgePose(jnp.mod(angle, 360.0), xy @ _unit(angle))
+        return EdgePose(jnp.mod(angle, 360.0), xy @ unit(angle))
 
     def keep_offset(xy, _, target):
         angle, next_angle = target
-        return (xy @ _unit(angle)) * _unit(next_angle)
+        return (xy @ unit(angle)) * unit(next_angle)
 
     return _decisions(
         key, threshold, (angles_deg, jnp.roll(angles_deg, -1)),
-        start_offset_mm * _unit(angles_deg[0]), pose_of=pose_of, next_xy=keep_offset,
+        start_offset_mm * unit(angles_deg[0]), pose_of=pose_of, next_xy=keep_offset,
         strategy=strategy, classes=classes, observe=observe, max_taps=max_taps, u_fix=u_fix,
     )  # fmt: skip

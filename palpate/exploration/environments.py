@@ -14,9 +14,15 @@ import jax
 import jax.numpy as jnp
 import xarray as xr
 
-from palpate.io.fingertip import FingertipParams, FingertipSession, nominal_session, simulate_taps
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS, validate
+from palpate.types import Array, Observe, PRNGKeyArray, Scalar, UInt8
+from palpate.world.fingertip import (
+    FingertipParams,
+    FingertipSession,
+    nominal_session,
+    simulate_taps,
+)
 
 __all__ = ["DatasetEnvironment", "Environment", "SimulatedEnvironment"]
 
@@ -26,11 +32,12 @@ class Environment(Protocol):
 
     classes: ClassSpace
 
-    def tap(self, key, angle_deg, offset_mm) -> jnp.ndarray:
+    def tap(self, key: PRNGKeyArray, angle_deg: Scalar, offset_mm: Scalar
+            ) -> UInt8[Array, "n_samples n_taxels"]:  # fmt: skip
         """A tap ``[100, 12]`` at an edge pose (jittable)."""
         ...
 
-    def observer(self, likelihood, params):
+    def observer(self, likelihood, params) -> Observe:
         """``observe(key, angle_deg, offset_mm) -> [n_classes]`` log-likelihoods (jittable)."""
         ...
 
@@ -52,7 +59,7 @@ class _TapObserver:
 
 class SimulatedEnvironment(_TapObserver):
     """Fresh taps from the simulated fingertip at continuous poses (clamped to the band), in one
-    session (`palpate.io.fingertip.FingertipSession`; the nominal fingertip if None). The pose
+    session (`palpate.world.fingertip.FingertipSession`; the nominal fingertip if None). The pose
     is where the sensor really is, so the session's placement of the object plays no part."""
 
     def __init__(self, params: FingertipParams = FingertipParams(),

@@ -13,25 +13,21 @@ from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
 from palpate.exploration.contour import START_SPREAD_MM, follow_contour, following_defaults
-from palpate.exploration.objects import Circle
+from palpate.inference.evidence import check_thresholds
 from palpate.models.classes import ClassSpace
+from palpate.world.objects import Circle
 
-__all__ = ["PAPER_THRESHOLDS", "check_thresholds", "run_experiment"]
+__all__ = ["PAPER_THRESHOLDS", "RESULT_DIMS", "RESULT_VARIABLES", "run_experiment"]
 
 PAPER_THRESHOLDS = tuple(np.round(np.r_[np.arange(0.0, 0.951, 0.05), 0.99], 2))
 
-
-def check_thresholds(thresholds) -> np.ndarray:
-    """Belief thresholds as a vector; ValueError unless it is a non-empty vector in [0, 1]."""
-    thresholds = np.asarray(thresholds, float)
-    if (
-        thresholds.ndim != 1
-        or thresholds.size == 0
-        or np.isnan(thresholds).any()
-        or ((thresholds < 0) | (thresholds > 1)).any()
-    ):
-        raise ValueError(f"thresholds must be a non-empty vector in [0, 1], got {thresholds}")
-    return thresholds
+RESULT_DIMS = ("strategy", "threshold", "run", "decision")
+"""The dims of every variable of `run_experiment`'s results but ``run_key``."""
+RESULT_VARIABLES = (
+    "angle_error_deg", "position_error_mm", "taps", "decided", "lost", "angle_deg",
+    "true_angle_deg", "position_mm", "true_position_mm", "true_offset_mm", "x_mm", "y_mm",
+    "delta", "alpha", "prediction_correct", "run_key",
+)  # fmt: skip
 
 
 def run_experiment(
@@ -84,7 +80,7 @@ def run_experiment(
         threshold: the runs are paired (`palpate.analysis.statistics.paired_comparison`).
     """
     classes: ClassSpace = environment.classes
-    thresholds = check_thresholds(thresholds)
+    thresholds = check_thresholds(thresholds, ndim=1)
     if n_runs < 1 or n_decisions < 1 or max_taps < 1:
         raise ValueError(
             f"n_runs, n_decisions and max_taps must be >= 1, got {n_runs}, {n_decisions}, "
@@ -137,7 +133,6 @@ def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, e
     angle_error, position_error = classes.class_errors(
         r.angle_class, r.position_class, r.true_angle_class, r.true_position_class
     )
-    dims = ("strategy", "threshold", "run", "decision")
     positions = np.asarray(classes.positions_mm)
     variables = {
         "angle_error_deg": angle_error,
@@ -156,7 +151,7 @@ def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, e
         "alpha": r.alpha,
         "prediction_correct": r.prediction_correct,
     }
-    data = {name: (dims, np.asarray(value)) for name, value in variables.items()}
+    data = {name: (RESULT_DIMS, np.asarray(value)) for name, value in variables.items()}
     data["run_key"] = (("run", "key_word"), _key_words(keys))
     return xr.Dataset(
         data,

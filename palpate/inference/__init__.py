@@ -1,9 +1,14 @@
-"""Fast exact filtering in JAX: the engine that makes decisions."""
+"""Fast exact filtering in JAX, and the evidence it accumulates: the engine that makes decisions."""
 
-from palpate.inference.filtering import (
+from palpate.inference.evidence import (
     Decision,
-    angle_marginal,
+    EvidenceState,
+    check_thresholds,
     decide,
+    tap_until,
+)
+from palpate.inference.filtering import (
+    angle_marginal,
     extend_belief,
     filter_step,
     fold_belief,
@@ -16,7 +21,9 @@ from palpate.inference.filtering import (
 
 __all__ = [
     "Decision",
+    "EvidenceState",
     "angle_marginal",
+    "check_thresholds",
     "decide",
     "extend_belief",
     "filter_step",
@@ -25,5 +32,6 @@ __all__ = [
     "map_estimate",
     "marginals",
     "shift_positions",
+    "tap_until",
     "update",
 ]

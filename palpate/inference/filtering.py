@@ -10,19 +10,16 @@ tracked where it went. Working in log space, no number of taps underflows.
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.scipy.special import logsumexp
 
 from palpate.models.classes import ClassSpace
+from palpate.types import Array, ArrayLike, Float, Int, LogBelief, TrackedBelief
 
 __all__ = [
-    "Decision",
     "angle_marginal",
-    "decide",
     "extend_belief",
     "filter_step",
     "fold_belief",
@@ -35,7 +32,7 @@ __all__ = [
 
 
 @jax.jit
-def update(log_belief, log_lik):
+def update(log_belief: LogBelief, log_lik: LogBelief) -> tuple[LogBelief, Float[Array, "*batch"]]:
     """One Bayes step (Eq. 1), normalised by the evidence (Eq. 5).
 
     Args:
@@ -56,7 +53,9 @@ def _grid(log_belief, classes: ClassSpace):
 
 
 @partial(jax.jit, static_argnames="classes")
-def marginals(log_belief, classes: ClassSpace = ClassSpace()):
+def marginals(
+    log_belief: LogBelief, classes: ClassSpace = ClassSpace()
+) -> tuple[Float[Array, "*batch n_positions"], Float[Array, "*batch n_angles"]]:
     """Position and angle beliefs (Eq. 6-7): ``[..., n_positions]`` and ``[..., n_angles]``
     probabilities."""
     grid = _grid(log_belief, classes)
@@ -64,19 +63,22 @@ def marginals(log_belief, classes: ClassSpace = ClassSpace()):
 
 
 @partial(jax.jit, static_argnames="classes")
-def log_angle_marginal(log_belief, classes: ClassSpace = ClassSpace()):
+def log_angle_marginal(log_belief: LogBelief, classes: ClassSpace = ClassSpace()
+                       ) -> Float[Array, "*batch n_angles"]:  # fmt: skip
     """The angle belief (Eq. 7) alone, as log-probabilities ``[..., n_angles]``."""
     return logsumexp(_grid(log_belief, classes), axis=-1)
 
 
 @partial(jax.jit, static_argnames="classes")
-def angle_marginal(log_belief, classes: ClassSpace = ClassSpace()):
+def angle_marginal(log_belief: LogBelief, classes: ClassSpace = ClassSpace()
+                   ) -> Float[Array, "*batch n_angles"]:  # fmt: skip
     """The angle belief (Eq. 7) alone, ``[..., n_angles]``."""
     return jnp.exp(log_angle_marginal(log_belief, classes))
 
 
 @partial(jax.jit, static_argnames="classes")
-def map_estimate(log_belief, classes: ClassSpace = ClassSpace()):
+def map_estimate(log_belief: LogBelief, classes: ClassSpace = ClassSpace()
+                 ) -> tuple[Int[Array, "*batch"], Int[Array, "*batch"]]:  # fmt: skip
     """MAP angle and position classes of the marginals (Eq. 8-9): two int arrays ``[...]``."""
     position, angle = marginals(log_belief, classes)
     return jnp.argmax(angle, axis=-1), jnp.argmax(position, axis=-1)
@@ -87,7 +89,8 @@ def _tracked(x, classes: ClassSpace):
 
 
 @partial(jax.jit, static_argnames="classes")
-def extend_belief(log_belief, classes: ClassSpace = ClassSpace()):
+def extend_belief(log_belief: LogBelief, classes: ClassSpace = ClassSpace()
+                  ) -> tuple[TrackedBelief, TrackedBelief]:  # fmt: skip
     """A belief over the classes as one over the tracked positions, the band and
     ``classes.margin`` positions past either end (none of it there yet).
 
@@ -105,7 +108,7 @@ def extend_belief(log_belief, classes: ClassSpace = ClassSpace()):
 
 
 @partial(jax.jit, static_argnames="classes")
-def fold_belief(log_tracked, classes: ClassSpace = ClassSpace()):
+def fold_belief(log_tracked: TrackedBelief, classes: ClassSpace = ClassSpace()) -> LogBelief:
     """A tracked belief ``[..., n_angles * n_tracked]`` over the classes ``[..., n_classes]``:
     a position past either end of the band counts as the end's class, which is what the sensor
     perceives there."""
@@ -121,7 +124,8 @@ def fold_belief(log_tracked, classes: ClassSpace = ClassSpace()):
 
 
 @partial(jax.jit, static_argnames="classes")
-def shift_positions(log_belief, move, classes: ClassSpace = ClassSpace()):
+def shift_positions(log_belief: TrackedBelief, move: Int[ArrayLike, "*batch"],
+                    classes: ClassSpace = ClassSpace()) -> TrackedBelief:  # fmt: skip
     """The transition between taps: the sensor moved ``move`` position classes along the edge
     normal, so each class's position shifts by ``move`` (a deterministic hidden-Markov step).
 
@@ -156,7 +160,10 @@ def _shift(log_belief, belief, move, classes: ClassSpace):
     return moved.reshape(log_belief.shape)
 
 
-def filter_step(log_belief, belief, move, log_lik, classes: ClassSpace):
+def filter_step(log_belief: TrackedBelief, belief: TrackedBelief, move: Int[ArrayLike, "*batch"],
+                log_lik: LogBelief, classes: ClassSpace
+                ) -> tuple[TrackedBelief, TrackedBelief, Float[Array, "*batch n_tracked"],
+                           Float[Array, "*batch n_angles"]]:  # fmt: skip
     """One tap of the filter, fused: shift by ``move``, update with ``log_lik``, marginals.
 
     Takes and returns the belief both as log and as probabilities, so one exponential per class
@@ -182,103 +189,3 @@ def filter_step(log_belief, belief, move, log_lik, classes: ClassSpace):
     posterior = scaled / total
     grid = _tracked(posterior, classes)
     return joint - peak - jnp.log(total), posterior, grid.sum(-2), grid.sum(-1)
-
-
-class Decision(NamedTuple):
-    """The outcome of decision episodes, each field ``[...]`` (with a leading ``[n_thresholds]``
-    where the threshold was a vector).
-
-    Attributes:
-        taps: taps used, the reaction time (1-based).
-        decided: whether the largest angle marginal exceeded the threshold (False: stopped at
-            ``max_taps``).
-        angle_class, position_class: the MAP estimates (Eq. 8-9) at the last tap.
-        log_posterior: the belief at the last tap, ``[..., n_classes]``.
-    """
-
-    taps: jnp.ndarray
-    decided: jnp.ndarray
-    angle_class: jnp.ndarray
-    position_class: jnp.ndarray
-    log_posterior: jnp.ndarray
-
-
-def decide(log_prior, log_liks, threshold, *, max_taps=None, moves=None,
-           classes: ClassSpace = ClassSpace()) -> Decision:  # fmt: skip
-    """Accumulate evidence tap by tap until the largest angle marginal exceeds ``threshold``.
-
-    Args:
-        log_prior: ``[..., n_classes]``.
-        log_liks: ``[..., n_taps, n_classes]``, the likelihood of each tap in turn.
-        threshold: the belief threshold beta in [0, 1], or a vector ``[n_thresholds]`` of them
-            (one episode per threshold, in one call).
-        max_taps: the cap on taps (default: all of ``log_liks``).
-        moves: integer ``[..., n_taps]``; ``moves[..., t]`` position classes moved just before tap
-            ``t`` (see `shift_positions`; the filter tracks positions past the band's ends).
-            None: the sensor stays put.
-        classes: the class space of the beliefs.
-
-    Returns:
-        a `Decision`.
-    """
-    log_prior, log_liks = jnp.asarray(log_prior), jnp.asarray(log_liks)
-    if log_prior.shape[-1:] != (classes.n_classes,):
-        raise ValueError(
-            f"log_prior must have shape [..., {classes.n_classes}], got {log_prior.shape}"
-        )
-    if log_liks.ndim < 2 or log_liks.shape[-1] != classes.n_classes:
-        raise ValueError(
-            f"log_liks must have shape [..., n_taps, {classes.n_classes}], got {log_liks.shape}"
-        )
-    if bool(jnp.isnan(log_liks).any()) or bool(jnp.isnan(log_prior).any()):
-        raise ValueError("log_prior and log_liks must not hold NaN")
-    n_taps = log_liks.shape[-2]
-    max_taps = n_taps if max_taps is None else int(max_taps)
-    if not 1 <= max_taps <= n_taps:
-        raise ValueError(f"max_taps must be in [1, {n_taps}] (the taps given), got {max_taps}")
-    threshold = np.asarray(threshold, float)
-    if (
-        threshold.ndim > 1
-        or np.isnan(threshold).any()
-        or (threshold < 0).any()
-        or (threshold > 1).any()
-    ):
-        raise ValueError(f"threshold must be a number or vector in [0, 1], got {threshold}")
-    moves = jnp.zeros(log_liks.shape[:-1], jnp.int32) if moves is None else jnp.asarray(moves)
-    if moves.shape != log_liks.shape[:-1]:
-        raise ValueError(f"moves must have shape {log_liks.shape[:-1]}, got {moves.shape}")
-    episode = partial(_decide, max_taps=max_taps, classes=classes)
-    if threshold.ndim == 1:
-        return jax.vmap(episode, in_axes=(None, None, 0, None))(
-            log_prior, log_liks, jnp.asarray(threshold), moves
-        )
-    return episode(log_prior, log_liks, jnp.asarray(threshold), moves)
-
-
-@partial(jax.jit, static_argnames=("max_taps", "classes"))
-def _decide(log_prior, log_liks, threshold, moves, *, max_taps, classes):
-    """`decide` for one threshold; stops as soon as every episode in the batch has decided."""
-    batch = log_liks.shape[:-2]
-
-    def step(state):
-        t, log_belief, belief, done, used = state
-        log_post, post, _, angle = filter_step(log_belief, belief, moves[..., t],
-                                               log_liks[..., t, :], classes)  # fmt: skip
-        crossed = angle.max(-1) > threshold
-        keep = done[..., None]
-        log_belief = jnp.where(keep, log_belief, log_post)
-        belief = jnp.where(keep, belief, post)
-        used = jnp.where(done, used, t + 1)
-        return t + 1, log_belief, belief, done | crossed, used
-
-    def running(state):
-        t, _, _, done, _ = state
-        return (t < max_taps) & ~jnp.all(done)
-
-    log_prior, prior = extend_belief(jnp.broadcast_to(log_prior, (*batch, classes.n_classes)),
-                                     classes)  # fmt: skip
-    init = (0, log_prior, prior, jnp.zeros(batch, bool), jnp.zeros(batch, jnp.int32))
-    _, log_belief, _, done, used = jax.lax.while_loop(running, step, init)
-    log_belief = fold_belief(log_belief, classes)
-    angle, position = map_estimate(log_belief, classes)
-    return Decision(used, done, angle, position, log_belief)

@@ -1,49 +1,32 @@
-"""Input and output: datasets, the simulated rig, the real one (CAN fingertip, RCX axes, NXT
-tapper) and the live loop that runs perception on either."""
+"""Files and hardware: datasets and results, the CAN fingertip, the RCX axes and the NXT
+tapper, the rigs (simulated and real) built from them, the live loop that runs perception on
+either, and the record and replay of its sessions."""
 
 from palpate.io import datasets
 from palpate.io.can_fingertip import CanFingertip, SensorTimeout
 from palpate.io.collection import collect
 from palpate.io.datasets import DatasetError
-from palpate.io.fingertip import (
-    FingertipParams,
-    FingertipSession,
-    SimulatedFingertip,
-    draw_session,
-    simulate_taps,
-)
-from palpate.io.live import LivePerception, Session, read_session, replay, run_live
-from palpate.io.platform import SimulatedPlatform
-from palpate.io.protocols import Platform, Sensor, Workspace, WorkspaceError
+from palpate.io.live import LivePerception, run_live
 from palpate.io.rcx import RcxAxes, RcxError
 from palpate.io.rig import NxtTapper, PublishingTapper, RigPlatform, real_rig, simulated_rig
+from palpate.io.session import Session, read_session, replay
 
 __all__ = [
     "CanFingertip",
     "DatasetError",
-    "FingertipParams",
-    "FingertipSession",
     "LivePerception",
     "NxtTapper",
-    "Platform",
     "PublishingTapper",
     "RcxAxes",
     "RcxError",
     "RigPlatform",
-    "Sensor",
     "SensorTimeout",
     "Session",
-    "SimulatedFingertip",
-    "SimulatedPlatform",
-    "Workspace",
-    "WorkspaceError",
     "collect",
     "datasets",
-    "draw_session",
     "read_session",
     "real_rig",
     "replay",
     "run_live",
-    "simulate_taps",
     "simulated_rig",
 ]

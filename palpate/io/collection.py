@@ -11,9 +11,9 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
-from palpate.exploration.objects import Circle
-from palpate.io.protocols import Platform
 from palpate.models.classes import ClassSpace
+from palpate.world.objects import Circle
+from palpate.world.protocols import Platform
 
 __all__ = ["ENCODING", "collect", "collection_dataset", "collection_plan"]
 

@@ -15,11 +15,11 @@ import numpy as np
 import platformdirs
 import xarray as xr
 
-from palpate.exploration.objects import Circle
 from palpate.io.collection import collection_dataset, collection_plan
-from palpate.io.fingertip import FingertipParams, FingertipSession, draw_session, simulate_taps
 from palpate.models.classes import ClassSpace
 from palpate.models.data import DatasetError, kind_of, validate
+from palpate.world.fingertip import FingertipParams, FingertipSession, draw_session, simulate_taps
+from palpate.world.objects import Circle
 
 __all__ = [
     "SPLITS",

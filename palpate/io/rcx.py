@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import serial
 
-from palpate.io.protocols import Workspace, WorkspaceError
+from palpate.world.protocols import Workspace, WorkspaceError
 
 __all__ = ["RcxAxes", "RcxError"]
 

@@ -22,10 +22,10 @@ import numpy as np
 
 from palpate.io.can import SkinId, encode_samples
 from palpate.io.can_fingertip import CanFingertip
-from palpate.io.fingertip import FingertipParams, SimulatedFingertip, draw_session
-from palpate.io.platform import SimulatedPlatform
-from palpate.io.protocols import Workspace, WorkspaceError
 from palpate.io.rcx import RcxAxes
+from palpate.world.fingertip import FingertipParams, SimulatedFingertip, draw_session
+from palpate.world.platform import SimulatedPlatform
+from palpate.world.protocols import Workspace, WorkspaceError
 
 __all__ = [
     "NxtTapper",

@@ -5,6 +5,7 @@ from palpate.models.enumeration import enumerate_log_joint, enumerate_posterior,
 from palpate.models.gaussian import GaussianLikelihood, MixtureLikelihood
 from palpate.models.histogram import HistogramLikelihood
 from palpate.models.likelihood import Likelihood, TapLikelihood
+from palpate.registry import Registry
 
 __all__ = [
     "LIKELIHOODS",
@@ -20,16 +21,14 @@ __all__ = [
     "posterior_gap",
 ]
 
-LIKELIHOODS = {
+LIKELIHOODS = Registry("likelihood", {
     "histogram": HistogramLikelihood,
     "gaussian": GaussianLikelihood,
     "gaussian-full": lambda: GaussianLikelihood(covariance="full"),
     "mixture": MixtureLikelihood,
-}
+})  # fmt: skip
 
 
 def likelihood_named(name: str) -> Likelihood:
     """A likelihood with default settings by name: one of `LIKELIHOODS`."""
-    if name not in LIKELIHOODS:
-        raise ValueError(f"unknown likelihood {name!r}; choose one of {sorted(LIKELIHOODS)}")
-    return LIKELIHOODS[name]()
+    return LIKELIHOODS.make(name)

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from palpate.adaptation import Active
-from palpate.exploration import Circle, DatasetEnvironment, follow_contour, run_experiment
+from palpate.exploration import DatasetEnvironment, follow_contour, run_experiment
 from palpate.exploration.contour import follow_edges, start_position
 from palpate.models import ClassSpace, HistogramLikelihood
+from palpate.world import Circle
 
 SPACE = ClassSpace()
 CIRCLE = Circle()

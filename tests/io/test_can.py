@@ -110,9 +110,8 @@ def test_a_tail_too_long_after_its_head_is_not_paired_with_it():
 def test_a_simulated_fingertips_taps_cross_a_virtual_bus():
     import jax
 
-    from palpate.exploration import EdgePose
-    from palpate.io import SimulatedFingertip
     from palpate.io.can import publish
+    from palpate.world import EdgePose, SimulatedFingertip
 
     tap = np.asarray(SimulatedFingertip().tap(jax.random.PRNGKey(0), EdgePose(80.0, 0.0)))
     with (can.Bus(interface="virtual", channel="fingertip", preserve_timestamps=True) as sender,

@@ -2,9 +2,9 @@ import jax
 import numpy as np
 import pytest
 
-from palpate.exploration import Circle
-from palpate.io import SimulatedPlatform, Workspace, WorkspaceError, collect
+from palpate.io import collect
 from palpate.models import ClassSpace
+from palpate.world import Circle, SimulatedPlatform, Workspace, WorkspaceError
 
 SMALL = ClassSpace(n_angles=8, n_positions=6, position_step_mm=3.0, steps_per_position=2)
 

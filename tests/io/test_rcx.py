@@ -2,8 +2,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from palpate.io.protocols import Workspace, WorkspaceError
 from palpate.io.rcx import RcxAxes, RcxError
+from palpate.world.protocols import Workspace, WorkspaceError
 
 
 def test_moves_inside_the_workspace_are_sent_as_the_controller_expects():

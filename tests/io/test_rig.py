@@ -6,13 +6,13 @@ import jax
 import numpy as np
 import pytest
 
-from palpate.exploration.objects import Circle
 from palpate.io.can import decode_frames
 from palpate.io.can_fingertip import SensorTimeout
-from palpate.io.platform import SimulatedPlatform
-from palpate.io.protocols import WorkspaceError
 from palpate.io.rcx import RcxAxes
 from palpate.io.rig import NxtTapper, PublishingTapper, RigPlatform, simulated_rig
+from palpate.world.objects import Circle
+from palpate.world.platform import SimulatedPlatform
+from palpate.world.protocols import WorkspaceError
 
 
 class FakeMotor:

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from jax.scipy.special import logsumexp
 
 from palpate.inference import decide
-from palpate.io import FingertipParams, datasets, simulate_taps
+from palpate.io import datasets
 from palpate.models import (
     ClassSpace,
     GaussianLikelihood,
@@ -20,6 +20,7 @@ from palpate.models import (
     likelihood_named,
 )
 from palpate.models.data import DatasetError
+from palpate.world import FingertipParams, simulate_taps
 
 SPACE = ClassSpace()
 LIKELIHOODS = {

@@ -5,8 +5,8 @@ import jax
 import numpy as np
 import pytest
 
-from palpate.exploration import EdgePose
-from palpate.io.fingertip import (
+from palpate.world import EdgePose
+from palpate.world.fingertip import (
     FingertipParams,
     SimulatedFingertip,
     _press_profile,
@@ -151,7 +151,7 @@ def test_angle_is_best_perceived_with_the_edge_under_the_centre():
 
 
 def test_sessions_shift_rest_levels_and_gains_by_their_spreads():
-    from palpate.io.fingertip import draw_session, nominal_session
+    from palpate.world.fingertip import draw_session, nominal_session
 
     keys = jax.random.split(jax.random.PRNGKey(7), 400)
     sessions = jax.vmap(lambda k: draw_session(PARAMS, k))(keys)

@@ -24,7 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from palpate.exploration.objects import EdgePose
+from palpate.types import Array, ArrayLike, Float, PRNGKeyArray, Scalar, UInt8
+from palpate.world.objects import EdgePose
 
 __all__ = [
     "FingertipParams",
@@ -135,7 +136,7 @@ def nominal_session(params: FingertipParams) -> FingertipSession:
     )
 
 
-def draw_session(params: FingertipParams, key) -> FingertipSession:
+def draw_session(params: FingertipParams, key: PRNGKeyArray) -> FingertipSession:
     """A session: rest levels, gains and the object's placement drawn about the nominal ones with
     the parameters' session spreads."""
     k_rest, k_gain, k_place = jax.random.split(key, 3)
@@ -182,7 +183,8 @@ def _press_profile(params: FingertipParams, onset_s):
     return ramp(t / p) * (1.0 - ramp((t - p - h) / p))
 
 
-def taxel_pressure(params: FingertipParams, angle_deg, offset_mm, depth_mm, onset_s):
+def taxel_pressure(params: FingertipParams, angle_deg: Scalar, offset_mm: Scalar, depth_mm: Scalar,
+                   onset_s: Scalar) -> Float[Array, "n_samples n_taxels"]:  # fmt: skip
     """Noise-free pressure on each taxel over one tap, ``[n_samples, n_taxels]``, in mm of foam
     compression averaged over the taxel's receptive field.
 
@@ -226,8 +228,9 @@ def _one_tap(params: FingertipParams, session: FingertipSession, key, angle_deg,
     return jnp.clip(jnp.round(counts), 0, 255).astype(jnp.uint8)
 
 
-def simulate_taps(params: FingertipParams, key, angle_deg, offset_mm,
-                  session: FingertipSession | None = None):  # fmt: skip
+def simulate_taps(params: FingertipParams, key: PRNGKeyArray, angle_deg: Float[ArrayLike, "*batch"],
+                  offset_mm: Float[ArrayLike, "*batch"], session: FingertipSession | None = None
+                  ) -> UInt8[Array, "*batch n_samples n_taxels"]:  # fmt: skip
     """Simulated taps at edge poses.
 
     Args:

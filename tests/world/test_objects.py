@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from palpate.exploration import Circle, Ellipse, RoundedSquare, object_named
+from palpate.world import Circle, Ellipse, RoundedSquare, object_named
 
 SHAPES = [Circle(100.0, 50.0, 40.0), Ellipse(325.0, 150.0, 55.0, 30.0), RoundedSquare()]
 

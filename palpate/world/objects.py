@@ -15,6 +15,9 @@ from typing import NamedTuple, Protocol
 import jax
 import jax.numpy as jnp
 
+from palpate.registry import Registry
+from palpate.types import Array, ArrayLike, Float, Scalar
+
 __all__ = ["OBJECTS", "Circle", "Contour", "EdgePose", "Ellipse", "RoundedSquare", "object_named"]
 
 
@@ -28,8 +31,8 @@ class EdgePose(NamedTuple):
             negative over the object, positive over air.
     """
 
-    angle_deg: float
-    offset_mm: float
+    angle_deg: Float[ArrayLike, "*batch"]
+    offset_mm: Float[ArrayLike, "*batch"]
 
 
 class Contour(Protocol):
@@ -38,13 +41,13 @@ class Contour(Protocol):
     centre_x_mm: float
     centre_y_mm: float
 
-    def signed_distance(self, x_mm, y_mm):
+    def signed_distance(self, x_mm: Scalar, y_mm: Scalar) -> Float[Array, ""]:
         """Distance to the edge, negative inside the object."""
         ...
 
-    def edge_pose(self, x_mm, y_mm) -> EdgePose: ...
+    def edge_pose(self, x_mm: Scalar, y_mm: Scalar) -> EdgePose: ...
 
-    def boundary(self, fraction):
+    def boundary(self, fraction: Scalar) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """The edge point ``(x, y)`` at polar angle ``360 * fraction`` deg from the centre."""
         ...
 
@@ -192,11 +195,11 @@ class RoundedSquare(NamedTuple):
         return 4.0 * straight + 2.0 * math.pi * self.corner_mm
 
 
-OBJECTS = {"circle": Circle, "ellipse": Ellipse, "rounded-square": RoundedSquare}
+OBJECTS = Registry(
+    "object", {"circle": Circle, "ellipse": Ellipse, "rounded-square": RoundedSquare}
+)
 
 
 def object_named(name: str) -> Contour:
     """An object with default dimensions by name: one of `OBJECTS`."""
-    if name not in OBJECTS:
-        raise ValueError(f"unknown object {name!r}; choose one of {sorted(OBJECTS)}")
-    return OBJECTS[name]()
+    return OBJECTS.make(name)

@@ -11,7 +11,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from palpate.exploration.objects import EdgePose
+from palpate.world.objects import EdgePose
 
 __all__ = ["Platform", "Sensor", "Workspace", "WorkspaceError"]
 

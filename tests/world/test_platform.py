@@ -2,8 +2,7 @@ import jax
 import numpy as np
 import pytest
 
-from palpate.exploration import Circle
-from palpate.io import SimulatedFingertip, SimulatedPlatform, Workspace, WorkspaceError
+from palpate.world import Circle, SimulatedFingertip, SimulatedPlatform, Workspace, WorkspaceError
 
 
 def make_platform(seed=0):

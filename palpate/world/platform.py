@@ -5,9 +5,9 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from palpate.exploration.objects import Circle, Contour
-from palpate.io.fingertip import SimulatedFingertip
-from palpate.io.protocols import Sensor, Workspace
+from palpate.world.fingertip import SimulatedFingertip
+from palpate.world.objects import Circle, Contour
+from palpate.world.protocols import Sensor, Workspace
 
 __all__ = ["SimulatedPlatform"]
 

@@ -1,0 +1,40 @@
+"""Array types in jaxtyping's notation, as dynamax writes them: each dim is named for what its
+axis is. ``*batch`` is any leading dims; ``n_tracked_classes`` is ``n_angles * n_tracked`` (a
+belief over the band and the positions tracked past its ends, `palpate.inference.extend_belief`).
+Annotations document; nothing checks them at run time."""
+
+from collections.abc import Callable
+
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, PRNGKeyArray, Shaped, UInt8
+
+__all__ = [
+    "Array",
+    "ArrayLike",
+    "Bool",
+    "BoolScalar",
+    "Float",
+    "Int",
+    "IntScalar",
+    "LogBelief",
+    "Observe",
+    "PRNGKeyArray",
+    "Scalar",
+    "Shaped",
+    "TrackedBelief",
+    "UInt8",
+    "XY",
+]
+
+Scalar = Float[ArrayLike, ""]
+IntScalar = Int[ArrayLike, ""]
+BoolScalar = Bool[ArrayLike, ""]
+LogBelief = Float[Array, "*batch n_classes"]
+"""Normalised log-probabilities over the classes (or a tap's log-likelihood over them)."""
+TrackedBelief = Float[Array, "*batch n_tracked_classes"]
+XY = Float[ArrayLike, "2"]
+"""A position on the table, mm."""
+Observe = Callable[
+    [PRNGKeyArray, Float[ArrayLike, ""], Float[ArrayLike, ""]], Float[Array, " n_classes"]
+]
+"""``observe(key, angle_deg, offset_mm)``: the log-likelihood of a tap at an edge pose, from an
+environment (`palpate.exploration.Environment.observer`)."""

@@ -1,0 +1,112 @@
+"""Evidence accumulated tap by tap (`palpate.inference.evidence`) against a brute-force loop."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from palpate.inference import check_thresholds, decide, evidence
+from tests.inference.brute_force import SMALL, SPACE, brute_force_episode, random_belief
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**16), threshold=st.sampled_from([0.0, 0.3, 0.6, 0.9, 0.999]))
+def test_decide_matches_a_tap_by_tap_loop(seed, threshold):
+    rng = np.random.default_rng(seed)
+    prior = random_belief(rng, classes=SMALL)
+    log_liks = rng.normal(scale=1.5, size=(8, SMALL.n_classes)).astype(np.float32)
+    moves = rng.integers(-2, 3, size=8)
+    taps, decided, posterior = brute_force_episode(prior, log_liks, moves, threshold, SMALL)
+    got = decide(prior, log_liks, threshold, moves=moves, classes=SMALL)
+    assert (int(got.taps), bool(got.decided)) == (taps, decided)
+    np.testing.assert_allclose(np.exp(got.log_posterior), posterior, atol=1e-5)
+    grid = posterior.reshape(SMALL.n_angles, -1)
+    assert int(got.angle_class) == grid.sum(1).argmax()
+    assert int(got.position_class) == grid.sum(0).argmax()
+
+
+def test_threshold_zero_decides_at_the_first_tap_and_one_never():
+    rng = np.random.default_rng(4)
+    log_liks = rng.normal(size=(50, 6, SPACE.n_classes)).astype(np.float32)  # 50 episodes
+    prior = SPACE.log_prior()
+    first = decide(prior, log_liks, 0.0)
+    assert np.all(first.taps == 1) and np.all(first.decided)
+    never = decide(prior, log_liks, 1.0, max_taps=4)
+    assert np.all(never.taps == 4) and not np.any(never.decided)
+
+
+def test_vector_of_thresholds_runs_one_episode_each():
+    rng = np.random.default_rng(5)
+    log_liks = rng.normal(scale=0.8, size=(30, 40, SPACE.n_classes)).astype(np.float32)
+    thresholds = np.array([0.0, 0.05, 0.2, 0.5, 0.9])
+    out = decide(SPACE.log_prior(), log_liks, thresholds)
+    assert out.taps.shape == (5, 30) and out.log_posterior.shape == (5, 30, SPACE.n_classes)
+    for i, threshold in enumerate(thresholds):
+        single = decide(SPACE.log_prior(), log_liks, threshold)
+        np.testing.assert_array_equal(out.taps[i], single.taps)
+    assert np.all(np.diff(np.asarray(out.taps), axis=0) >= 0)  # more evidence for higher beta
+    assert out.taps[-1].mean() > out.taps[0].mean()
+
+
+def test_no_underflow_after_50_strong_taps():
+    rng = np.random.default_rng(6)
+    # plain-sum likelihoods: hundreds of nats between classes at every tap
+    log_liks = rng.normal(scale=300.0, size=(50, SPACE.n_classes)).astype(np.float32)
+    out = decide(SPACE.log_prior(), log_liks, 1.0, moves=rng.integers(-3, 4, size=50))
+    belief = np.exp(np.asarray(out.log_posterior))
+    assert np.isfinite(out.log_posterior).any() and not np.isnan(out.log_posterior).any()
+    np.testing.assert_allclose(belief.sum(), 1.0, rtol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [({"threshold": 1.5}, "thresholds must be a number or a non-empty vector in"),
+     ({"threshold": -0.1}, "thresholds must be"),
+     ({"threshold": np.nan}, "thresholds must be"),
+     ({"max_taps": 7}, r"max_taps must be in \[1, 3\]"),
+     ({"max_taps": 0}, "max_taps must be"),
+     ({"moves": np.zeros(2, int)}, r"moves must have shape \(3,\)"),
+     ({"log_liks": np.zeros((3, 100))}, r"log_liks must have shape \[..., n_taps, 1296\]"),
+     ({"log_liks": np.full((3, 1296), np.nan)}, "must not hold NaN"),
+     ({"log_prior": np.zeros(10)}, r"log_prior must have shape \[..., 1296\]")],
+)  # fmt: skip
+def test_bad_input_names_the_argument(kwargs, message):
+    args = {"log_prior": SPACE.log_prior(), "log_liks": jnp.zeros((3, SPACE.n_classes)),
+            "threshold": 0.5}  # fmt: skip
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        decide(args.pop("log_prior"), args.pop("log_liks"), args.pop("threshold"), **args)
+
+
+def test_the_steps_of_one_episode_are_decides():
+    rng = np.random.default_rng(7)
+    prior = random_belief(rng, classes=SMALL)
+    log_liks = rng.normal(scale=1.5, size=(8, SMALL.n_classes)).astype(np.float32)
+    moves = rng.integers(-2, 3, size=8)
+    state = evidence.init(jnp.asarray(prior), SMALL)
+    while bool(evidence.running(state, max_taps=8)):
+        state = evidence.step(state, moves[state.taps], log_liks[state.taps], 0.6, SMALL)
+    got = decide(prior, log_liks, 0.6, moves=moves, classes=SMALL)
+    assert (int(state.taps), bool(state.crossed)) == (int(got.taps), bool(got.decided))
+    assert int(state.angle) == int(got.angle_class)
+    moves, log_liks = jnp.asarray(moves), jnp.asarray(log_liks)  # indexed by a traced tap
+    again = evidence.tap_until(
+        lambda s: evidence.step(s, moves[s.taps], log_liks[s.taps], 0.6, SMALL),
+        evidence.init(jnp.asarray(prior), SMALL), max_taps=8,
+    )  # fmt: skip
+    np.testing.assert_array_equal(again.log_belief, state.log_belief)
+
+
+@pytest.mark.parametrize(
+    "thresholds, ndim, ok",
+    [(0.5, None, True), ([0.0, 1.0], None, True), (0.5, 1, False), ([0.5], 0, False),
+     ([], 1, False), ([[0.5]], None, False), (np.nan, 0, False), (1.01, 0, False),
+     ([0.2, -0.01], 1, False)],
+)  # fmt: skip
+def test_check_thresholds(thresholds, ndim, ok):
+    if ok:
+        np.testing.assert_array_equal(check_thresholds(thresholds, ndim), thresholds)
+    else:
+        with pytest.raises(ValueError, match="thresholds must be"):
+            check_thresholds(thresholds, ndim)

@@ -1,0 +1,38 @@
+import jax
+import pytest
+import xarray as xr
+
+from palpate.exploration import run_experiment
+from palpate.exploration.experiment import RESULT_DIMS, RESULT_VARIABLES
+from palpate.io.results import load_results, save_results
+
+
+@pytest.fixture(scope="module")
+def results(fitted):
+    likelihood, params, environment = fitted
+    return run_experiment(likelihood, params, environment, strategies=("active",),
+                          thresholds=(0.5,), n_runs=2, n_decisions=3,
+                          key=jax.random.PRNGKey(1), progress=False)  # fmt: skip
+
+
+def test_results_hold_the_variables_the_loader_checks(results):
+    assert sorted(results.data_vars) == sorted(RESULT_VARIABLES)
+    assert all(results[v].dims == RESULT_DIMS for v in RESULT_VARIABLES if v != "run_key")
+
+
+def test_results_round_trip(results, tmp_path):
+    path = save_results(results, tmp_path / "deep" / "results.nc")
+    loaded = load_results(path)
+    xr.testing.assert_identical(loaded, results)
+
+
+def test_what_is_not_results_is_refused(results, tmp_path):
+    with pytest.raises(FileNotFoundError, match="no results file"):
+        load_results(tmp_path / "missing.nc")
+    save_results(results.drop_vars("lost"), tmp_path / "partial.nc")
+    with pytest.raises(ValueError, match="does not hold experiment results.*no lost"):
+        load_results(tmp_path / "partial.nc")
+    flat = results.assign(taps=results.taps.isel(strategy=0))
+    save_results(flat, tmp_path / "flat.nc")
+    with pytest.raises(ValueError, match=r"taps not on \('strategy'"):
+        load_results(tmp_path / "flat.nc")
