@@ -22,6 +22,12 @@ class Registry(Mapping):
             raise ValueError(f"unknown {self.kind} {name!r}; choose one of {sorted(self)}")
         return self._factories[name]
 
+    def __contains__(self, name) -> bool:  # Mapping's would call __getitem__ and raise
+        return name in self._factories
+
+    def get(self, name, default=None):
+        return self._factories.get(name, default)
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._factories)
 

@@ -9,6 +9,7 @@ from palpate.world import OBJECTS
 def test_a_registry_builds_by_name_in_order_and_names_the_choices():
     made = Registry("shape", {"square": lambda side=1: ("square", side), "disc": dict})
     assert list(made) == ["square", "disc"] and len(made) == 2 and "disc" in made
+    assert "cube" not in made and made.get("cube") is None
     assert made.make("square", side=3) == ("square", 3)
     choices = r"unknown shape 'cube'; choose one of \['disc', 'square'\]"
     with pytest.raises(ValueError, match=choices):

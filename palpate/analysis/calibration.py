@@ -230,7 +230,7 @@ def calibrate(*, n_design: int = 16, n_polish: int = 32, runs: int = 30, decisio
             f"calibrate needs runs >= 2 (a standard error), decisions >= 1, n_design >= 1 and "
             f"n_polish >= 0; got {runs}, {decisions}, {n_design} and {n_polish}"
         )
-    rows, best, seen = [], {}, {}
+    rows, best, seen = [], {"objective": math.inf}, {}
     bar = tqdm(total=1 + n_design + n_polish, desc="calibrating", unit="world",
                disable=not progress)  # fmt: skip
 
@@ -242,8 +242,8 @@ def calibrate(*, n_design: int = 16, n_polish: int = 32, runs: int = 30, decisio
             return seen[point]
         curves = measure(values, runs=runs, decisions=decisions, seed=seed)
         loss = seen[point] = objective(curves)
-        if not rows or loss < min(row["objective"] for row in rows):
-            best.update(values=values, curves=curves)  # a world is costly: keep the best's
+        if loss < best["objective"]:  # a world is costly: keep the best's curves
+            best.update(objective=loss, values=values, curves=curves)
         rows.append({**values, "objective": loss})
         return loss
 
@@ -299,10 +299,8 @@ def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed:
     cases["one session"] = values | dict.fromkeys(SESSION_SPREADS, 0.0)
     rows = []
     for case, v in cases.items():
-        if case == "calibrated" and measured is not None:
-            curves = measured
-        else:
-            curves = measure(v, runs=runs, decisions=decisions, seed=seed)
+        reuse = case == "calibrated" and measured is not None
+        curves = measured if reuse else measure(v, runs=runs, decisions=decisions, seed=seed)
         mean = curves.sel(stat="mean")
         for threshold in mean.threshold.values:
             m = mean.sel(threshold=threshold)
