@@ -1,6 +1,8 @@
-"""Time the paper's protocol for active perception: contour following, 10,000 runs x 21
-thresholds x 72 decisions, beside a straightforward NumPy loop of the same procedure timed on a
-subset; prints both (extrapolated to the protocol) and their ratio.
+"""Time the paper's protocol: contour following, 10,000 runs x 21 thresholds x 72 decisions for
+each of the three strategies, with the defaults' likelihood (the histogram) on the default
+datasets; beside it, active perception alone in palpate and in a vectorised NumPy
+implementation of the same procedure (the runs of a threshold in lockstep, the filter over the
+tracked positions), both timed on a subset and extrapolated to the protocol.
 
     python benchmarks/contour_protocol.py [--runs N] [--numpy-runs N]
 """
@@ -11,85 +13,92 @@ import argparse
 import time
 
 import numpy as np
-from scipy.special import logsumexp
+from filter_throughput import BAND, numpy_shift
 
 from palpate.exploration import PAPER_THRESHOLDS, DatasetEnvironment, run_experiment
+from palpate.exploration.contour import START_SPREAD_MM
 from palpate.io import datasets
-from palpate.models import ClassSpace, GaussianLikelihood
+from palpate.models import ClassSpace, HistogramLikelihood
 from palpate.world import Circle
 
 CLASSES = ClassSpace()
 PROTOCOL_RUNS = 10_000
 
 
-def numpy_run(rng, table, threshold, circle, n_decisions=72, max_taps=50):
-    """One run, decision by decision and tap by tap, on the circle."""
-    a0 = rng.uniform(0, 2 * np.pi)
-    r = circle.radius_mm + rng.uniform(-4.5, 4.5)
-    xy = np.array([circle.centre_x_mm + r * np.cos(a0), circle.centre_y_mm + r * np.sin(a0)])
-    step = circle.perimeter_mm / 72
-    errors, taps = [], []
+def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=50):
+    """Active perception: ``n_runs`` runs at one threshold, their taps in lockstep; returns the
+    mean taps of a decision."""
+    a, k, m = CLASSES.n_angles, CLASSES.n_positions, CLASSES.margin
+    centre = np.array([circle.centre_x_mm, circle.centre_y_mm])
+    start = rng.uniform(0, 2 * np.pi, n_runs)
+    radius = circle.radius_mm + rng.uniform(-START_SPREAD_MM, START_SPREAD_MM, n_runs)
+    xy = centre + radius[:, None] * np.stack([np.cos(start), np.sin(start)], -1)
+    runs, total_taps = np.arange(n_runs), 0
     for _ in range(n_decisions):
-        belief = np.full((72, 18), -np.log(1296.0))
-        used = 0
-        while used < max_taps:
-            used += 1
-            d = xy - [circle.centre_x_mm, circle.centre_y_mm]
-            angle = np.degrees(np.arctan2(d[1], d[0])) % 360
-            displacement = np.clip(np.hypot(*d) - circle.radius_mm + 9.0, 0, 17.8)
-            true_a, true_k = int(np.round(angle / 5)) % 72, min(int(displacement), 17)
-            belief = belief + table[true_a, 5 * true_k + rng.integers(5)].reshape(72, 18)
-            belief -= logsumexp(belief)
-            probs = np.exp(belief)
-            a_hat, k_hat = probs.sum(1).argmax(), probs.sum(0).argmax()
-            if probs.sum(1).max() > threshold:
-                break
-            move = 9 - k_hat
-            xy = xy + move * np.array(
-                [np.cos(np.radians(5 * a_hat)), np.sin(np.radians(5 * a_hat))]
-            )
-            shifted = np.full_like(probs, 0.0)
-            for k in range(18):
-                shifted[:, min(max(k + move, 0), 17)] += probs[:, k]
-            with np.errstate(divide="ignore"):
-                belief = np.log(shifted)
-        errors.append(min((a_hat - true_a) % 72, (true_a - a_hat) % 72) * 5)
-        taps.append(used)
-        tangent = np.radians(5 * a_hat + 90)
-        xy = xy + step * np.array([np.cos(tangent), np.sin(tangent)])
-    return np.mean(errors), np.mean(taps)
+        belief = np.zeros((n_runs, a, CLASSES.n_tracked))
+        belief[:, :, m : m + k] = 1.0 / CLASSES.n_classes
+        taps, done = np.zeros(n_runs, int), np.zeros(n_runs, bool)
+        move, angle_hat = np.zeros(n_runs, int), np.zeros(n_runs, int)
+        while not done.all():
+            d = xy - centre
+            angle = np.round(np.degrees(np.arctan2(d[:, 1], d[:, 0])) / 5).astype(int) % a
+            offset = np.hypot(d[:, 0], d[:, 1]) - circle.radius_mm
+            nearest = np.round(np.clip(offset + 9.0, 0, 17.8) / 0.2).astype(int)
+            recorded = np.clip(nearest - 1, 0, 87) + rng.integers(3, size=n_runs)
+            log_lik = table[angle, recorded]
+            lik = np.exp(log_lik - log_lik.max(-1, keepdims=True)).reshape(-1, a, k)[:, :, BAND]
+            posterior = numpy_shift(belief, move) * lik
+            posterior /= posterior.sum((1, 2), keepdims=True)
+            live = ~done
+            belief[live], taps = posterior[live], taps + live
+            angle_marginal = belief.sum(-1)
+            angle_hat = np.where(live, angle_marginal.argmax(-1), angle_hat)
+            position_hat = belief.sum(1).argmax(-1) - m
+            done |= (angle_marginal[runs, angle_hat] > threshold) | (taps >= max_taps)
+            move = np.where(done, 0, 9 - position_hat)
+            heading = np.radians(5.0 * angle_hat)
+            xy = xy + move[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
+        total_taps += taps.sum()
+        tangent = np.radians(5.0 * angle_hat + 90)
+        xy = xy + circle.perimeter_mm / a * np.stack([np.cos(tangent), np.sin(tangent)], -1)
+    return total_taps / (n_runs * n_decisions)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=PROTOCOL_RUNS, help="runs timed in palpate")
-    parser.add_argument("--numpy-runs", type=int, default=2, help="runs timed in NumPy")
+    parser.add_argument("--runs", type=int, default=100, help="runs timed in palpate")
+    parser.add_argument("--numpy-runs", type=int, default=20, help="runs timed in NumPy")
     args = parser.parse_args()
     train, test = (datasets.default(split) for split in datasets.SPLITS)
-    likelihood = GaussianLikelihood(covariance="full")
+    likelihood = HistogramLikelihood()
     params = likelihood.fit(train)
     environment = DatasetEnvironment(test)
     thresholds = np.asarray(PAPER_THRESHOLDS)
+    scale = PROTOCOL_RUNS / args.runs
 
-    start = time.perf_counter()
-    results = run_experiment(likelihood, params, environment, thresholds=thresholds,
-                             n_runs=args.runs, progress=False)  # fmt: skip
-    palpate_s = (time.perf_counter() - start) * PROTOCOL_RUNS / args.runs
+    def palpate(strategies):
+        start = time.perf_counter()
+        results = run_experiment(likelihood, params, environment, strategies=strategies,
+                                 thresholds=thresholds, n_runs=args.runs,
+                                 progress=False)  # fmt: skip
+        return (time.perf_counter() - start) * scale, float(results.taps.mean())
 
+    three_s, _ = palpate(("active", "weighted_prior", "weighted_posterior"))
+    active_s, active_taps = palpate(("active",))
     table = np.asarray(environment.log_likelihood_table(likelihood, params))
     rng = np.random.default_rng(0)
     start = time.perf_counter()
-    numpy_taps = [numpy_run(rng, table, b, Circle())[1] for _ in range(args.numpy_runs)
-                  for b in thresholds]  # fmt: skip
+    numpy_taps = [numpy_runs(rng, table, b, Circle(), args.numpy_runs) for b in thresholds]
     numpy_s = (time.perf_counter() - start) * PROTOCOL_RUNS / args.numpy_runs
 
-    scale = "" if args.runs == PROTOCOL_RUNS else f" (timed on {args.runs} runs, extrapolated)"
-    print(f"paper's protocol: {PROTOCOL_RUNS} runs x {len(thresholds)} thresholds x 72 decisions")
-    print(f"palpate run_experiment: {palpate_s:9.0f} s{scale}")
-    print(f"NumPy loop:             {numpy_s:9.0f} s (timed on {args.numpy_runs} runs, "
-          "extrapolated)")  # fmt: skip
-    print(f"ratio: {numpy_s / palpate_s:.1f}x; mean taps, palpate {float(results.taps.mean()):.2f}"
-          f" / NumPy {np.mean(numpy_taps):.2f}")  # fmt: skip
+    print(f"paper's protocol: {PROTOCOL_RUNS} runs x {len(thresholds)} thresholds x 72 "
+          f"decisions (palpate timed on {args.runs} runs, NumPy on {args.numpy_runs}, "
+          "extrapolated; compilation included)")  # fmt: skip
+    print(f"palpate, three strategies:      {three_s / 60:8.1f} min")
+    print(f"palpate, active perception:     {active_s / 60:8.1f} min")
+    print(f"NumPy, active perception:       {numpy_s / 60:8.1f} min")
+    print(f"ratio (active): {numpy_s / active_s:.1f}x; mean taps of a decision, palpate "
+          f"{active_taps:.2f} / NumPy {np.mean(numpy_taps):.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -21,6 +21,27 @@ from palpate.io import datasets
 from palpate.models import ClassSpace, HistogramLikelihood
 
 CLASSES = ClassSpace()
+# the band class each tracked position looks like
+BAND = np.clip(np.arange(CLASSES.n_tracked) - CLASSES.margin, 0, CLASSES.n_positions - 1)
+
+
+def numpy_shift(belief, move):
+    """The tracked beliefs ``[batch, n_angles, n_tracked]`` moved ``move [batch]`` positions,
+    piling up past the margin: a gather of rows, the piles from a cumulative sum."""
+    batch, _, n = belief.shape
+    rows = np.arange(batch)
+    source = np.arange(n) - move[:, None]  # [batch, n]
+    inside = (source >= 0) & (source < n)
+    moved = np.take_along_axis(belief, np.clip(source, 0, n - 1)[:, None, :], -1)
+    moved *= inside[:, None, :]
+    cumulative = np.cumsum(belief, -1)  # piles: all that lands on either end
+    low = cumulative[rows, :, np.clip(-move, 0, n - 1)]
+    high = cumulative[:, :, -1] - np.where(
+        (n - 2 - move >= 0)[:, None], cumulative[rows, :, np.clip(n - 2 - move, 0, n - 1)], 0.0
+    )
+    moved[:, :, 0] = np.where((move <= 0)[:, None], low, moved[:, :, 0])
+    moved[:, :, -1] = np.where((move >= 0)[:, None], high, moved[:, :, -1])
+    return moved
 
 
 def numpy_decide(log_prior, log_liks, threshold, moves):
@@ -30,31 +51,17 @@ def numpy_decide(log_prior, log_liks, threshold, moves):
     folded back onto the band's classes."""
     batch, n_taps, _ = log_liks.shape
     a, k, m = CLASSES.n_angles, CLASSES.n_positions, CLASSES.margin
-    n = CLASSES.n_tracked
-    band = np.clip(np.arange(n) - m, 0, k - 1)  # the band class a tracked position looks like
-    belief = np.zeros((batch, a, n))
+    belief = np.zeros((batch, a, CLASSES.n_tracked))
     belief[:, :, m : m + k] = np.exp(log_prior).reshape(a, k)
     done = np.zeros(batch, bool)
-    rows = np.arange(batch)
     for t in range(n_taps):
-        move = moves[:, t]
-        source = np.arange(n) - move[:, None]  # [batch, n]
-        inside = (source >= 0) & (source < n)
-        moved = np.take_along_axis(belief, np.clip(source, 0, n - 1)[:, None, :], -1)
-        moved *= inside[:, None, :]
-        cumulative = np.cumsum(belief, -1)  # piles: all that lands on either end
-        low = cumulative[rows, :, np.clip(-move, 0, n - 1)]
-        high = cumulative[:, :, -1] - np.where(
-            (n - 2 - move >= 0)[:, None], cumulative[rows, :, np.clip(n - 2 - move, 0, n - 1)], 0.0
-        )
-        moved[:, :, 0] = np.where((move <= 0)[:, None], low, moved[:, :, 0])
-        moved[:, :, -1] = np.where((move >= 0)[:, None], high, moved[:, :, -1])
-        posterior = moved * np.exp(log_liks[:, t].reshape(batch, a, k)[:, :, band])
+        posterior = numpy_shift(belief, moves[:, t]) * np.exp(log_liks[:, t].reshape(
+            batch, a, k)[:, :, BAND])  # fmt: skip
         posterior /= posterior.sum((1, 2), keepdims=True)
         belief = np.where(done[:, None, None], belief, posterior)
         done |= belief.sum(-1).max(-1) > threshold
     folded = np.zeros((batch, a, k))
-    np.add.at(folded, (slice(None), slice(None), band), belief)
+    np.add.at(folded, (slice(None), slice(None), BAND), belief)
     with np.errstate(divide="ignore"):
         return np.log(folded.reshape(batch, -1))
 

@@ -1,6 +1,6 @@
 """The task: environments, active perception and contour following, experiments."""
 
-from palpate.exploration.contour import DecisionRecord, follow_contour
+from palpate.exploration.contour import DecisionRecord, contour_runs, follow_contour
 from palpate.exploration.environments import DatasetEnvironment, Environment, SimulatedEnvironment
 from palpate.exploration.experiment import PAPER_THRESHOLDS, run_experiment
 
@@ -10,6 +10,7 @@ __all__ = [
     "DecisionRecord",
     "Environment",
     "SimulatedEnvironment",
+    "contour_runs",
     "follow_contour",
     "run_experiment",
 ]

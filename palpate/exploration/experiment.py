@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from functools import partial
 
 import jax
 import numpy as np
@@ -12,7 +11,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
-from palpate.exploration.contour import START_SPREAD_MM, follow_contour, following_defaults
+from palpate.exploration.contour import START_SPREAD_MM, contour_runs, following_defaults
 from palpate.inference.evidence import check_thresholds
 from palpate.models.classes import ClassSpace
 from palpate.world.objects import Circle
@@ -45,17 +44,18 @@ def run_experiment(
     step_mm: float | None = None,
     u_fix: int | None = None,
     start_spread_mm: float = START_SPREAD_MM,
-    runs_per_batch: int = 100,
+    n_lanes: int = 128,
+    runs_per_call: int = 2000,
     progress: bool = True,
 ) -> xr.Dataset:
     """Contour following with every strategy at every threshold, ``n_runs`` runs each.
 
-    Runs are vmapped in batches of ``runs_per_batch``, decisions scanned, taps in a while loop;
-    each strategy is compiled once and called per threshold, so a batch's decisions wait only
-    for the slowest run at the same threshold (vmapping thresholds too would make every lane wait
-    for the highest's taps); the calls run in one thread per core. Run ``i`` always uses the
-    ``i``-th key of ``split(key, n_runs)``, so neither the batching nor the threads change the
-    numbers.
+    Each (threshold, run) is a job; a strategy's jobs are dealt out to calls of at most
+    ``runs_per_call`` jobs (at least one per core, run by one thread per core), each running
+    its jobs on ``n_lanes`` lanes (`palpate.exploration.lanes`: a lane whose decision is over
+    takes the next, so no lane waits for the slowest). Each strategy is compiled once. Run ``i``
+    always uses the ``i``-th key of ``split(key, n_runs)``, so neither the lanes, the calls nor
+    the threads change a draw (`palpate.exploration.lanes`).
 
     Args:
         likelihood, params: the likelihood and its fitted parameters.
@@ -81,11 +81,10 @@ def run_experiment(
     """
     classes: ClassSpace = environment.classes
     thresholds = check_thresholds(thresholds, ndim=1)
-    if n_runs < 1 or n_decisions < 1 or max_taps < 1:
-        raise ValueError(
-            f"n_runs, n_decisions and max_taps must be >= 1, got {n_runs}, {n_decisions}, "
-            f"{max_taps}"
-        )
+    counts = {"n_runs": n_runs, "n_decisions": n_decisions, "max_taps": max_taps,
+              "n_lanes": n_lanes, "runs_per_call": runs_per_call}  # fmt: skip
+    if min(counts.values()) < 1:
+        raise ValueError(f"{', '.join(counts)} must be >= 1, got {list(counts.values())}")
     strategies = [strategy_named(s) if isinstance(s, str) else s for s in strategies]
     likelihood.check_classes(params, classes)
     key = jax.random.PRNGKey(0) if key is None else key
@@ -93,32 +92,42 @@ def run_experiment(
     observe = environment.observer(likelihood, params)
     keys = jax.random.split(key, n_runs)
 
-    records = []
-    # one jitted call per (threshold, batch), run by as many threads as cores: XLA keeps a
-    # small batch on one core, and a call releases the GIL, so the cores share the calls
-    workers = max(1, min(len(thresholds), os.cpu_count() or 1))
-    with tqdm(total=len(strategies) * len(thresholds) * n_runs, desc="runs", unit="run",
+    # every (threshold, run) of a strategy is one job; the calls deal them out round robin, so
+    # each holds every threshold, highest first: its last runs are its shortest
+    jobs = np.array([(h, i) for h in np.argsort(-thresholds, kind="stable")
+                     for i in range(n_runs)])  # fmt: skip
+    workers = os.cpu_count() or 1
+    n_calls = max(min(workers, len(jobs)), -(-len(jobs) // runs_per_call))
+    per_call = -(-len(jobs) // n_calls)
+    shape = (len(strategies), len(thresholds), n_runs, n_decisions)
+    records = None
+    # one jitted call per share of the jobs, run by as many threads as cores: XLA keeps a
+    # call's lanes on one core, and a call releases the GIL, so the cores share the calls
+    with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
               disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
-        for strategy in strategies:
-            run = partial(follow_contour, observe=observe, strategy=strategy, contour=contour,
-                          classes=classes, n_decisions=n_decisions, max_taps=max_taps,
-                          step_mm=step_mm, u_fix=u_fix,
-                          start_spread_mm=start_spread_mm)  # fmt: skip
-            batched = jax.jit(jax.vmap(run, in_axes=(0, None)))
+        for s, strategy in enumerate(strategies):
+            runs = jax.jit(lambda keys, thresholds, n_runs, strategy=strategy: contour_runs(
+                keys, thresholds, observe=observe, strategy=strategy, contour=contour,
+                classes=classes, n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm,
+                u_fix=u_fix, start_spread_mm=start_spread_mm, n_lanes=n_lanes, n_runs=n_runs,
+            ))  # fmt: skip
+            # compiled here, once: threads calling a jitted function first would each compile it
+            runs = runs.lower(keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32),
+                              np.int32(per_call)).compile()  # fmt: skip
 
-            def call(threshold, chunk, batched=batched):
-                out = jax.tree.map(np.asarray, batched(chunk, np.float32(threshold)))
-                bar.update(len(chunk))
-                return out
+            def call(share, runs=runs):
+                padded = np.resize(share, (per_call, 2))  # one shape for every call
+                out = runs(keys[padded[:, 1]], thresholds[padded[:, 0]].astype(np.float32),
+                           np.int32(len(share)))  # fmt: skip
+                bar.update(len(share))
+                return share, jax.tree.map(lambda x: np.asarray(x)[: len(share)], out)
 
-            batches = range(0, n_runs, runs_per_batch)
-            calls = [[pool.submit(call, threshold, keys[lo : lo + runs_per_batch])
-                      for lo in batches] for threshold in thresholds]  # fmt: skip
-            per_threshold = [jax.tree.map(lambda *xs: np.concatenate(xs),
-                                          *(c.result() for c in row)) for row in calls]  # fmt: skip
-            records.append(jax.tree.map(lambda *xs: np.stack(xs), *per_threshold))
-    record = jax.tree.map(lambda *xs: np.stack(xs), *records)  # [strategy, threshold, run, dec]
-    return _to_dataset(record, keys, strategies, thresholds, classes, likelihood, contour,
+            for share, out in pool.map(call, [jobs[c::n_calls] for c in range(n_calls)]):
+                if records is None:
+                    records = jax.tree.map(lambda x: np.zeros(shape, x.dtype), out)
+                for field, value in zip(records, out, strict=True):
+                    field[s, share[:, 0], share[:, 1]] = value
+    return _to_dataset(records, keys, strategies, thresholds, classes, likelihood, contour,
                        environment)  # fmt: skip
 
 

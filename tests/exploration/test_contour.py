@@ -70,7 +70,8 @@ def test_experiment_equals_a_plain_loop_over_runs(fitted):
     key = jax.random.PRNGKey(11)
     thresholds = [0.3, 0.9]
     results = run_experiment(likelihood, params, environment, thresholds=thresholds, n_runs=3,
-                             n_decisions=4, key=key, runs_per_batch=2, progress=False)  # fmt: skip
+                             n_decisions=4, key=key, n_lanes=2, runs_per_call=2,
+                             progress=False)  # fmt: skip
     observe = environment.observer(likelihood, params)
     # every strategy and threshold shares run i's key: the runs are paired, and say so
     np.testing.assert_array_equal(results.run_key, np.asarray(jax.random.split(key, 3)))
