@@ -1,9 +1,10 @@
 """Accumulating evidence tap by tap until a belief threshold is crossed (Eq. 1, 5-8).
 
 The state of a decision in progress is an `EvidenceState`; `init` starts one from a prior,
-`step` takes one tap into it, and `tap_until` is the package's one tap-until-threshold loop.
-`decide` runs it on given taps; contour following (`palpate.exploration.perception`) and the
-live loop drive the same `step`. Pure functions: jit and vmap them.
+`step` takes one tap into it, `running` says whether it takes another, and `tap_until` loops
+one decision to its end. `decide` runs it on given taps; contour following's lanes
+(`palpate.exploration.lanes`) and the live loop drive the same `step` and `running`. Pure
+functions: jit and vmap them.
 """
 
 from __future__ import annotations
@@ -88,15 +89,10 @@ def running(state: EvidenceState, max_taps: int) -> BoolScalar:
     return (state.taps < max_taps) & ~state.crossed
 
 
-def tap_until(tap, state, *, max_taps: int, evidence=lambda state: state):
-    """The tap-until-threshold loop: ``state = tap(state)`` while `running`.
-
-    Args:
-        tap: one tap, ``state -> state`` (it calls `step`).
-        state: the loop's state; ``evidence(state)`` is its `EvidenceState` (the state itself
-            by default; a caller carrying more, such as where the sensor is, says where it is).
-    """
-    return jax.lax.while_loop(lambda s: running(evidence(s), max_taps), tap, state)
+def tap_until(tap, state: EvidenceState, *, max_taps: int) -> EvidenceState:
+    """The tap-until-threshold loop: ``state = tap(state)`` while `running` (``tap`` calls
+    `step`)."""
+    return jax.lax.while_loop(lambda s: running(s, max_taps), tap, state)
 
 
 class Decision(NamedTuple):
