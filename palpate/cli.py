@@ -48,9 +48,12 @@ def _dataset_plot(args) -> None:
 def _likelihood_compare(args) -> None:
     from palpate.analysis.likelihoods import compare_likelihoods, write_comparison
     from palpate.io import datasets
+    from palpate.models import likelihood_named
 
-    table = compare_likelihoods(datasets.load(args.train), datasets.load(args.test),
-                                args.likelihoods, progress=not args.quiet)  # fmt: skip
+    likelihoods = [likelihood_named(name) for name in args.likelihoods]  # checked before work
+    train, test = (datasets.load(path) if path else datasets.default(split)
+                   for path, split in ((args.train, "train"), (args.test, "test")))  # fmt: skip
+    table = compare_likelihoods(train, test, likelihoods, progress=not args.quiet)
     print(table.to_string(float_format=lambda x: f"{x:.3f}"))
     for path in write_comparison(table, args.out):
         print(f"wrote {path}")
@@ -126,7 +129,7 @@ def _fitted(name: str, params_path: str | None):
         likelihood = likelihood_named(name)
         return likelihood, likelihood.fit(datasets.default("train"))
     likelihood, params = load_params(params_path)
-    if likelihood.name != name:
+    if likelihood.name != likelihood_named(name).name:
         raise ValueError(f"{params_path} holds {likelihood.name} parameters, not {name}")
     return likelihood, params
 
@@ -307,7 +310,8 @@ def _reproduce_parser(commands) -> None:
         nargs="*",
         default=list(COMPARED_LIKELIHOODS),
         metavar="NAME",
-        help=f"likelihoods compared in the report ({' '.join(COMPARED_LIKELIHOODS)}; none: skip)",
+        help=f"likelihoods compared in the report, by name or as module:Name "
+        f"({' '.join(COMPARED_LIKELIHOODS)}; none: skip)",
     )
     _add_bayes_argument(p)
     p.set_defaults(run=_reproduce)
@@ -417,14 +421,16 @@ def _likelihood_parser(commands) -> None:
     likelihood = commands.add_parser("likelihood", help="fit and compare likelihoods")
     actions = likelihood.add_subparsers(dest="action", required=True)
     p = actions.add_parser("compare", help="held-out log-likelihood and one-tap errors")
-    p.add_argument("--train", required=True, help="training dataset (.nc)")
-    p.add_argument("--test", required=True, help="test dataset (.nc)")
+    p.add_argument("--train", help="training dataset (.nc; default: the built-in one)")
+    p.add_argument("--test", help="test dataset (.nc; default: the built-in one)")
     p.add_argument(
         "--likelihoods",
+        "--likelihood",
         nargs="+",
         default=list(LIKELIHOODS),
         metavar="NAME",
-        help=f"likelihoods to compare (default: {' '.join(LIKELIHOODS)})",
+        help="likelihoods to compare, by name or as module:Name (default: "
+        f"{' '.join(LIKELIHOODS)})",
     )
     p.add_argument("--out", default=".", help="directory for likelihoods.csv and .json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -449,8 +455,9 @@ def _add_likelihood_argument(parser, default, suffix: str) -> None:
     parser.add_argument(
         "--likelihood",
         default=default,
-        choices=sorted(LIKELIHOODS),
-        help="likelihood, the paper's histogram or another" + suffix,
+        metavar="NAME",
+        help=f"likelihood: {', '.join(LIKELIHOODS)}, an installed plug-in, or module:Name of "
+        "one's own" + suffix,
     )
 
 

@@ -158,6 +158,21 @@ def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert "bayes_runs must be >= 0" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "command",
+    [["reproduce", "--runs", "1", "--quiet"], ["likelihood", "fit", "--out", "p.npz"],
+     ["likelihood", "compare", "--quiet"], ["live", "--simulate", "--decisions", "1"]],
+)  # fmt: skip
+def test_every_command_names_a_bad_plug_in_in_one_line(command, capsys):
+    refusals = [("no_such_module_xyz:Lik", "cannot import 'no_such_module_xyz'"),
+                ("palpate.models:Nothing", "has no attribute 'Nothing'"),
+                ("palpate.models:ClassSpace", "ClassSpace is not a likelihood")]  # fmt: skip
+    for plug_in, says in refusals:
+        assert main([*command, "--likelihood", plug_in]) == 2
+        error = capsys.readouterr().err.strip()
+        assert error.count("\n") == 0 and says in error and f"plug-in {plug_in!r}" in error
+
+
 def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
     params, session = tmp_path / "histogram.npz", tmp_path / "session"
     assert main(["likelihood", "fit", "--likelihood", "histogram", "--out", str(params)]) == 0

@@ -1,15 +1,17 @@
 """Declarative numpyro models: the specification of the probabilistic model."""
 
 from palpate.models.classes import ClassSpace
+from palpate.models.emission import EmissionLikelihood
 from palpate.models.enumeration import enumerate_log_joint, enumerate_posterior, posterior_gap
 from palpate.models.gaussian import GaussianLikelihood, MixtureLikelihood
 from palpate.models.histogram import HistogramLikelihood
-from palpate.models.likelihood import Likelihood, TapLikelihood
+from palpate.models.likelihood import Likelihood, TapLikelihood, check_likelihood_object
 from palpate.registry import Registry
 
 __all__ = [
     "LIKELIHOODS",
     "ClassSpace",
+    "EmissionLikelihood",
     "GaussianLikelihood",
     "HistogramLikelihood",
     "Likelihood",
@@ -26,9 +28,11 @@ LIKELIHOODS = Registry("likelihood", {
     "gaussian": GaussianLikelihood,
     "gaussian-full": lambda: GaussianLikelihood(covariance="full"),
     "mixture": MixtureLikelihood,
-})  # fmt: skip
+}, group="palpate.likelihoods", check=check_likelihood_object)  # fmt: skip
 
 
 def likelihood_named(name: str) -> Likelihood:
-    """A likelihood with default settings by name: one of `LIKELIHOODS`."""
+    """A likelihood with default settings by name: one of `LIKELIHOODS`, a plug-in installed in
+    the entry-point group ``palpate.likelihoods``, or ``module:Name`` of any importable
+    likelihood class (or function making one)."""
     return LIKELIHOODS.make(name)

@@ -27,7 +27,14 @@ from numpyro import handlers
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS, validate
 
-__all__ = ["REDUCTIONS", "Likelihood", "TapLikelihood", "check_taps", "training_taps"]
+__all__ = [
+    "REDUCTIONS",
+    "Likelihood",
+    "TapLikelihood",
+    "check_likelihood_object",
+    "check_taps",
+    "training_taps",
+]
 
 REDUCTIONS = ("mean", "sum")
 
@@ -58,6 +65,18 @@ class Likelihood(Protocol):
     def log_density_offset(self, params) -> float:
         """Constant that makes `log_likelihood` a log-density per count (see TapLikelihood)."""
         ...
+
+
+def check_likelihood_object(likelihood) -> None:
+    """TypeError unless ``likelihood`` has what `Likelihood` asks of one (a plug-in's product)."""
+    missing = [attribute for attribute in ("name", "scale", "fit", "log_likelihood", "model",
+                                           "check_classes", "log_density_offset")
+               if not hasattr(likelihood, attribute)]  # fmt: skip
+    if missing:
+        raise TypeError(
+            f"{type(likelihood).__name__} is not a likelihood: it has no "
+            f"{', '.join(missing)} (subclass palpate.models.EmissionLikelihood)"
+        )
 
 
 def check_taps(taps, name: str = "taps"):
@@ -180,5 +199,5 @@ class TapLikelihood(abc.ABC):
                 numpyro.sample("z", self.emission(params, angle, positions), obs=obs)
 
     def __repr__(self) -> str:
-        fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items())
+        fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
         return f"{type(self).__name__}({fields})"

@@ -13,11 +13,13 @@ __all__ = ["load_params", "save_params"]
 
 
 def save_params(path: str | os.PathLike, likelihood, params) -> Path:
-    """Write ``params`` (a NamedTuple of arrays) fitted by ``likelihood``, under its name: the
-    file is read back with the default settings of the likelihood of that name."""
+    """Write ``params`` (a NamedTuple or a dict of arrays) fitted by ``likelihood``, under its
+    name: the file is read back with the default settings of the likelihood of that name (a
+    plug-in's name is its ``module:Class``, `palpate.models.likelihood_named`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {f"param_{k}": np.asarray(v) for k, v in params._asdict().items()}
+    fields = params._asdict() if hasattr(params, "_asdict") else dict(params)
+    arrays = {f"param_{k}": np.asarray(v) for k, v in fields.items()}
     with path.open("wb") as file:
         np.savez_compressed(file, likelihood=np.str_(likelihood.name), **arrays)
     return path
@@ -39,9 +41,11 @@ def load_params(path: str | os.PathLike):
     if "likelihood" not in stored:
         raise ValueError(f"{path} names no likelihood; write it with save_params")
     likelihood = likelihood_named(str(stored.pop("likelihood")))
-    kind = typing.get_type_hints(type(likelihood).fit)["return"]
-    fields = {key.removeprefix("param_") for key in stored}
-    if fields != set(kind._fields):
-        raise ValueError(f"{path} holds {sorted(fields)}; {likelihood.name} parameters are "
+    arrays = {key.removeprefix("param_"): jnp.asarray(value) for key, value in stored.items()}
+    kind = typing.get_type_hints(type(likelihood).fit).get("return")
+    if not hasattr(kind, "_fields"):  # a dict of arrays
+        return likelihood, arrays
+    if set(arrays) != set(kind._fields):
+        raise ValueError(f"{path} holds {sorted(arrays)}; {likelihood.name} parameters are "
                          f"{list(kind._fields)}")  # fmt: skip
-    return likelihood, kind(**{f: jnp.asarray(stored[f"param_{f}"]) for f in kind._fields})
+    return likelihood, kind(**arrays)

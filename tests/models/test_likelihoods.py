@@ -20,6 +20,7 @@ from palpate.models import (
     likelihood_named,
 )
 from palpate.models.data import DatasetError
+from palpate.testing import check_likelihood
 from palpate.world import FingertipParams, simulate_taps
 
 SPACE = ClassSpace()
@@ -42,32 +43,15 @@ def test_taps(default_pair):
     return default_pair[1]["taps"].values  # [orientation, step, sample, taxel]
 
 
-@pytest.mark.parametrize("name", LIKELIHOODS)
-def test_filter_matches_enumeration_of_the_program(name, fitted, test_taps):
+def test_filter_matches_enumeration_of_the_program_on_the_default_classes(fitted, test_taps):
     """Four taps of one class, the sensor moving between them: to the band's end, past it (a tap
-    of the end), and back."""
-    likelihood, params = fitted[name]
-    taps = test_taps[[12, 12, 12, 12], [43, 88, 89, 63]]  # one orientation, along the path
-    moves = np.array([0, 9, 3, -8])
+    of the end), and back. One likelihood here (enumerating 1296 classes is slow); all of them
+    on the small class space below."""
+    likelihood, params = fitted["gaussian-full"]
+    taps, moves = test_taps[[12, 12, 12, 12], [43, 88, 89, 63]], np.array([0, 9, 3, -8])
+    check_likelihood(likelihood, params, taps, moves=moves)
     exact = np.exp(enumerate_posterior(likelihood, params, taps, moves=moves))
-    log_liks = likelihood.log_likelihood(params, taps)
-    fast = decide(SPACE.log_prior(), log_liks, 1.0, moves=moves).log_posterior
-    np.testing.assert_allclose(np.exp(fast), exact, atol=1e-5)
     assert exact.max() > 5 * (1 / SPACE.n_classes)  # not a trivially flat posterior
-
-
-@pytest.mark.parametrize("name", ["histogram", "gaussian"])
-def test_informative_prior_in_the_program_and_the_filter(name, fitted, test_taps):
-    likelihood, params = fitted[name]
-    rng = np.random.default_rng(0)
-    angle_probs = rng.dirichlet(np.ones(72))
-    position_probs = rng.dirichlet(np.ones(18), size=72)
-    taps = test_taps[30, 44]
-    exact = enumerate_posterior(likelihood, params, taps, angle_probs=angle_probs,
-                                position_probs=position_probs)  # fmt: skip
-    log_prior = SPACE.log_prior(angle_probs, position_probs)
-    fast = decide(log_prior, likelihood.log_likelihood(params, taps)[None], 1.0).log_posterior
-    np.testing.assert_allclose(np.exp(fast), np.exp(exact), atol=1e-5)
 
 
 # -- brute force on a small case ---------------------------------------------------------------
@@ -81,8 +65,27 @@ def small_train():
 
 
 @pytest.fixture(scope="module")
-def small_test():
-    return datasets.simulate("test", seed=3, classes=SMALL)["taps"].values[:, ::3]
+def small_taps():
+    return datasets.simulate("test", seed=3, classes=SMALL)["taps"].values  # [4, 6 steps, ...]
+
+
+@pytest.fixture(scope="module")
+def small_test(small_taps):
+    return small_taps[:, ::3]
+
+
+@pytest.mark.parametrize("name", LIKELIHOODS)
+def test_filter_matches_enumeration_of_the_program(name, small_train, small_taps):
+    """Taps along the small band (3 positions, 9 tracked past either end): to its end, past it
+    and back; then from an informative prior."""
+    likelihood = LIKELIHOODS[name]
+    params = likelihood.fit(small_train, SMALL)
+    taps = small_taps[1, [0, 4, 5, 2]]  # steps of positions 0, 2, 2 and 1
+    check_likelihood(likelihood, params, taps, moves=np.array([0, 2, 3, -4]), classes=SMALL)
+    rng = np.random.default_rng(0)
+    check_likelihood(likelihood, params, taps[:2], classes=SMALL,
+                     angle_probs=rng.dirichlet(np.ones(4)),
+                     position_probs=rng.dirichlet(np.ones(3), size=4))  # fmt: skip
 
 
 def test_histogram_equals_a_per_sample_loop(small_train, small_test):
