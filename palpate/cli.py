@@ -65,6 +65,7 @@ def _reproduce(args) -> None:
     start = time.perf_counter()
     results, index = reproduce(
         args.out, likelihood=args.likelihood, forward=args.forward, confidence=args.confidence,
+        prior=args.prior,
         strategies=[name for arg in args.strategies for name in arg.split(",") if name],
         thresholds=args.thresholds, runs=args.runs, decisions=args.decisions, object=args.object,
         environment=args.environment, compare=args.compare_likelihoods, seed=args.seed,
@@ -147,10 +148,13 @@ def _likelihood_fit(args) -> None:
 def _perception(config: dict):
     from palpate.adaptation import strategy_named
     from palpate.io.live import LivePerception
+    from palpate.models.params import load_prior
     from palpate.world import object_named
 
     likelihood, params = _fitted(config["likelihood"], config["params"])
-    strategy = strategy_named(config["strategy"], config["forward"], config["confidence"])
+    prior = config.get("prior")
+    strategy = strategy_named(config["strategy"], config["forward"], config["confidence"],
+                              None if prior is None else load_prior(prior))  # fmt: skip
     perception = LivePerception(likelihood, params, strategy, threshold=config["threshold"],
                                 max_taps=config["max_taps"],
                                 contour=object_named(config.get("object", "circle")))  # fmt: skip
@@ -192,7 +196,7 @@ def _live(args) -> None:
         raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
     skin = SkinId(args.board, args.triangle)
     config = {name: getattr(args, name) for name in ("likelihood", "params", "strategy",
-              "forward", "confidence", "threshold", "max_taps", "decisions", "simulate",
+              "forward", "confidence", "prior", "threshold", "max_taps", "decisions", "simulate",
               "interface", "channel", "rcx", "faults", "seed", "object", "start")}  # fmt: skip
     config.update(skin=list(skin), command=_command())
     perception = _perception(config)
@@ -252,7 +256,7 @@ def _replay(args) -> None:
 
     recording = read_session(args.session)
     config = dict(recording.config)
-    chosen = ("likelihood", "params", "strategy", "forward", "confidence", "threshold")
+    chosen = ("likelihood", "params", "strategy", "forward", "confidence", "prior", "threshold")
     if args.likelihood not in (None, config["likelihood"]) and args.params is None:
         config["params"] = None  # the recorded parameters are another likelihood's
     config.update({name: getattr(args, name) for name in chosen if getattr(args, name) is not None})
@@ -480,6 +484,14 @@ def _add_model_arguments(parser, defaults: bool) -> None:
         choices=sorted(CONFIDENCES),
         help="their confidence alpha: paper (Eq. 19-22) or dbn (a dynamic "
         "Bayesian network)" + (recorded or " (paper)"),
+    )
+    parser.add_argument(
+        "--prior",
+        metavar="FILE",
+        default=None,
+        help="the class prior every decision starts from: a .npz of angle_probs [72] and/or "
+        "position_probs [18] or [72, 18] (palpate.models.params.save_prior)"
+        + (recorded or "; default: flat, as in the paper"),
     )
 
 

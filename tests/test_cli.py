@@ -133,15 +133,20 @@ def test_report_refuses_what_is_not_results(tmp_path, capsys):
     assert "does not hold experiment results" in capsys.readouterr().err
 
 
-def test_reproduce_takes_strategies_with_commas_and_the_adaptation_modes(default_pair, tmp_path):
-    out = tmp_path / "report"
+def test_reproduce_takes_strategies_with_commas_the_adaptation_modes_and_a_prior(
+    default_pair, tmp_path
+):
+    out, prior = tmp_path / "report", tmp_path / "prior.npz"
+    np.savez(prior, position_probs=np.full(18, 1 / 18))
     args = ["reproduce", "--runs", "1", "--decisions", "4", "--thresholds", "0.9",
             "--strategies", "active,weighted_posterior", "--forward", "paper", "--confidence",
-            "dbn", "--compare-likelihoods", "--out", str(out), "--quiet"]  # fmt: skip
+            "dbn", "--prior", str(prior), "--compare-likelihoods", "--out", str(out),
+            "--quiet"]  # fmt: skip
     assert main(args) == 0
     results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
     assert list(results.strategy.values) == ["active", "weighted_posterior"]
     assert (results.attrs["forward"], results.attrs["confidence"]) == ("paper", "dbn")
+    assert results.attrs["prior"] == str(prior)
     assert not (out / "fig7_weighted_prior.png").exists()
     assert (out / "fig8_weighted_posterior.png").exists()
     assert not (out / "likelihoods.csv").exists()
@@ -154,6 +159,8 @@ def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert "thresholds must be" in capsys.readouterr().err
     assert main(["reproduce", "--strategies", "active,greedy", "--quiet", "--runs", "1"]) == 2
     assert "unknown strategy 'greedy'" in capsys.readouterr().err
+    assert main(["reproduce", "--prior", "absent.npz", "--quiet", "--runs", "1"]) == 2
+    assert "no prior file at absent.npz" in capsys.readouterr().err
     assert main(["reproduce", "--bayes-runs", "-1", "--quiet", "--runs", "1"]) == 2
     assert "bayes_runs must be >= 0" in capsys.readouterr().err
 

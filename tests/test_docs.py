@@ -17,7 +17,7 @@ def test_the_modelling_tutorial_runs(default_pair, tmp_path, monkeypatch, capsys
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
     blocks = re.findall(r"```(python|console)\n(.*?)```", MODELLING.read_text(), flags=re.DOTALL)
-    assert [kind for kind, _ in blocks] == ["python", "python", "console", "console", "python"]
+    assert [kind for kind, _ in blocks] == ["python"] * 2 + ["console"] * 2 + ["python"] * 2
     namespace = {}
     for kind, block in blocks:
         first = block.splitlines()[0]
@@ -36,4 +36,6 @@ def test_the_modelling_tutorial_runs(default_pair, tmp_path, monkeypatch, capsys
     assert list(table.index) == ["histogram", "student:StudentT"]
     assert (tmp_path / "student-report" / "index.md").is_file()
     assert "{'loc': (4, 3, 12), 'scale': (4, 3, 12)}" in out
+    assert namespace["strategy"].class_prior is namespace["prior"]
+    assert (tmp_path / "near-the-edge.npz").is_file()
     sys.modules.pop("student", None)

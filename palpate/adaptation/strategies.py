@@ -5,9 +5,10 @@ scan carry): `init` makes it; `prior` gives the log prior a decision starts from
 turns the posterior at the threshold into the posterior the decision is taken on, and says how
 it adapted (`Adaptation`). Both return the updated state.
 
-- `Active`, active Bayesian perception (the paper's Figure 4A): the flat prior every time.
+- `Active`, active Bayesian perception (the paper's Figure 4A): the class prior every time
+  (flat, as in the paper, unless a `ClassPrior` is given).
 - `Weighted`, the adaptive strategies (Figures 4B-C): the forward model's prediction mixed with
-  the flat prior (Eq. 11, ``weighted_prior``) or with the posterior (Eq. 12,
+  the class prior (Eq. 11, ``weighted_prior``) or with the posterior (Eq. 12,
   ``weighted_posterior``), weighted by the confidence alpha.
 """
 
@@ -29,7 +30,7 @@ from palpate.adaptation.forward import (
     signed_shift,
 )
 from palpate.inference.filtering import log_angle_marginal
-from palpate.models.classes import ClassSpace
+from palpate.models.classes import ClassPrior, ClassSpace
 from palpate.registry import Registry
 from palpate.types import Array, Float, Int, Scalar
 
@@ -78,15 +79,17 @@ class Strategy(Protocol):
 
 
 class Active(NamedTuple):
-    """Active Bayesian perception: a flat prior (Eq. 2) for every decision, no memory."""
+    """Active Bayesian perception: the class prior for every decision, no memory (the paper's
+    is flat, Eq. 2; ``class_prior`` may be any `ClassPrior`)."""
 
     name: str = "active"
+    class_prior: ClassPrior = ClassPrior()
 
     def init(self, classes: ClassSpace):
         return ()
 
     def prior(self, state, classes: ClassSpace):
-        return classes.log_prior(), state
+        return self.class_prior.log_prior(classes), state
 
     def conclude(self, state, log_posterior, classes: ClassSpace):
         return log_posterior, state, NO_ADAPTATION
@@ -133,24 +136,27 @@ class Weighted(NamedTuple):
         weigh: ``prior`` (Eq. 11) or ``posterior`` (Eq. 12).
         forward: a learner of Delta from `palpate.adaptation.forward`.
         confidence: a confidence from `palpate.adaptation.confidence`.
+        class_prior: the `ClassPrior` the prediction is mixed with (Eq. 11) and the first
+            decisions start from; the paper's is flat.
     """
 
     name: str
     weigh: str
     forward: Any = PigForward()
     confidence: Any = PaperConfidence()
+    class_prior: ClassPrior = ClassPrior()
 
     def init(self, classes: ClassSpace) -> WeightedState:
         if self.weigh not in ("prior", "posterior"):
             raise ValueError(f"weigh must be 'prior' or 'posterior', got {self.weigh!r}")
-        flat = classes.log_prior()
-        return WeightedState(flat, flat, flat, self.forward.init(classes),
+        base = self.class_prior.log_prior(classes)
+        return WeightedState(base, base, base, self.forward.init(classes),
                              self.confidence.init(), jnp.zeros((), jnp.int32))  # fmt: skip
 
     def prior(self, state: WeightedState, classes: ClassSpace):
         log_predict = predict(state.log_posterior, self.forward.shift_probs(state.forward),
                               classes)  # fmt: skip
-        log_prior = classes.log_prior()
+        log_prior = self.class_prior.log_prior(classes)
         if self.weigh == "prior":
             alpha = jnp.where(state.decisions >= 2, state.confidence.alpha, 0.0)
             log_prior = mix(alpha, log_predict, log_prior)  # Eq. 11
@@ -192,9 +198,11 @@ STRATEGIES = Registry("strategy", {
 Delta with and weigh it by; active perception uses neither)."""
 
 
-def strategy_named(name: str, forward: str = "paper", confidence: str = "paper") -> Strategy:
+def strategy_named(name: str, forward: str = "paper", confidence: str = "paper",
+                   class_prior: ClassPrior | None = None) -> Strategy:  # fmt: skip
     """A strategy by name, one of `STRATEGIES`; the adaptive ones learn Delta with the
     ``forward`` learner (``paper`` or ``bayes``) and weigh it by the ``confidence`` (``paper`` or
-    ``dbn``)."""
+    ``dbn``); every decision's prior starts from ``class_prior`` (None: flat)."""
     make = STRATEGIES[name]  # the strategy's name is checked first
-    return make(forward_named(forward), confidence_named(confidence))
+    strategy = make(forward_named(forward), confidence_named(confidence))
+    return strategy if class_prior is None else strategy._replace(class_prior=class_prior)

@@ -20,7 +20,8 @@ from palpate.exploration import (
 from palpate.inference import check_thresholds
 from palpate.io import datasets
 from palpate.io.results import save_results
-from palpate.models import likelihood_named
+from palpate.models import ClassPrior, likelihood_named
+from palpate.models.params import load_prior
 from palpate.world import object_named
 
 __all__ = ["COMPARED_LIKELIHOODS", "ENVIRONMENTS", "reproduce"]
@@ -30,7 +31,8 @@ ENVIRONMENTS = ("dataset", "simulated")
 
 
 def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES),
-              forward: str = "paper", confidence: str = "paper", thresholds=PAPER_THRESHOLDS,
+              forward: str = "paper", confidence: str = "paper", prior=None,
+              thresholds=PAPER_THRESHOLDS,
               runs: int = 100, decisions: int = 72, object: str = "circle",
               environment: str = "dataset", compare=COMPARED_LIKELIHOODS, seed: int = 0,
               bayes_runs: int = BAYES_RUNS, command: str | None = None,
@@ -40,6 +42,8 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
     likelihoods ``compare`` (none: skipped) and write the report (`write_report`) to ``out``.
 
     Args:
+        prior: the class prior every decision starts from: a `ClassPrior`, a file of one
+            (`palpate.models.params.load_prior`), or None (flat, as in the paper).
         environment: ``dataset``, the test collection's recorded taps (the paper's offline mode),
             or ``simulated``, fresh taps from the test collection's session.
         bayes_runs: runs the report's Bayesian comparison reads (0: none).
@@ -48,7 +52,12 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
     Every argument is checked before any work. Returns ``(results, path of index.md)``.
     """
     fitted, contour = likelihood_named(likelihood), object_named(object)
-    strategies = [strategy_named(name, forward, confidence) for name in strategies]
+    described = "flat" if prior is None else str(prior)
+    if prior is not None and not isinstance(prior, ClassPrior):
+        prior = load_prior(prior)
+    elif prior is not None:
+        described = "given as a ClassPrior"
+    strategies = [strategy_named(name, forward, confidence, prior) for name in strategies]
     compared = [likelihood_named(name) for name in dict.fromkeys(compare)]
     thresholds = check_thresholds(thresholds, ndim=1)
     if environment not in ENVIRONMENTS:
@@ -70,7 +79,8 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
         n_decisions=decisions, key=jax.random.PRNGKey(seed), contour=contour, progress=progress,
     )  # fmt: skip
     lap("experiment")
-    results.attrs.update(seed=seed, object=object, forward=forward, confidence=confidence)
+    results.attrs.update(seed=seed, object=object, forward=forward, confidence=confidence,
+                         prior=described)  # fmt: skip
     save_results(results, out / "results.nc")
     table = None
     if compared:

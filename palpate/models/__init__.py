@@ -1,6 +1,6 @@
 """Declarative numpyro models: the specification of the probabilistic model."""
 
-from palpate.models.classes import ClassSpace
+from palpate.models.classes import ClassPrior, ClassSpace
 from palpate.models.emission import EmissionLikelihood
 from palpate.models.enumeration import enumerate_log_joint, enumerate_posterior, posterior_gap
 from palpate.models.gaussian import GaussianLikelihood, MixtureLikelihood
@@ -10,6 +10,7 @@ from palpate.registry import Registry
 
 __all__ = [
     "LIKELIHOODS",
+    "ClassPrior",
     "ClassSpace",
     "EmissionLikelihood",
     "GaussianLikelihood",

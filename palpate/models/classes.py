@@ -9,7 +9,7 @@ to ``[..., n_angles, n_positions]`` without copying.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -17,7 +17,7 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.ops.indexing import Vindex
 
-__all__ = ["ClassSpace"]
+__all__ = ["ClassPrior", "ClassSpace"]
 
 
 class ClassSpace(NamedTuple):
@@ -160,3 +160,43 @@ class ClassSpace(NamedTuple):
         angle_probs, position_probs = self._prior_probs(angle_probs, position_probs)
         joint = jnp.log(angle_probs)[:, None] + jnp.log(position_probs)
         return joint.reshape(-1)
+
+
+class ClassPrior(NamedTuple):
+    """A prior over the classes: the hierarchy's two tables (`ClassSpace.hierarchy`).
+
+    Attributes:
+        angle_probs: ``[n_angles]``, uniform if None.
+        position_probs: ``[n_angles, n_positions]`` (given each angle) or ``[n_positions]``
+            (shared), uniform if None.
+    """
+
+    angle_probs: Any = None
+    position_probs: Any = None
+
+    def log_prior(self, classes: ClassSpace) -> jnp.ndarray:
+        """``[n_classes]``, as `ClassSpace.log_prior`."""
+        return classes.log_prior(self.angle_probs, self.position_probs)
+
+    def check(self, classes: ClassSpace) -> ClassPrior:
+        """This prior as float32 arrays; ValueError unless its tables have the class space's
+        shapes and are probabilities (finite, >= 0, each summing to 1 within 1e-4)."""
+        tables = {}
+        grid = (classes.n_angles, classes.n_positions)
+        for name, shapes in (("angle_probs", [(classes.n_angles,)]),
+                             ("position_probs", [(classes.n_positions,), grid])):  # fmt: skip
+            value = getattr(self, name)
+            if value is None:
+                tables[name] = None
+                continue
+            value = np.asarray(value, np.float64)
+            if value.shape not in shapes:
+                raise ValueError(f"{name} must have shape {' or '.join(map(str, shapes))}, got "
+                                 f"{value.shape}")  # fmt: skip
+            if not np.isfinite(value).all() or (value < 0).any():
+                raise ValueError(f"{name} must hold finite probabilities >= 0")
+            if np.abs(value.sum(-1) - 1.0).max() > 1e-4:
+                raise ValueError(f"{name} must sum to 1 (over the last axis), got sums "
+                                 f"{np.round(value.sum(-1), 6).ravel()[:5]}")  # fmt: skip
+            tables[name] = jnp.asarray(value / value.sum(-1, keepdims=True), jnp.float32)
+        return ClassPrior(**tables)

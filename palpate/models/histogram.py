@@ -38,8 +38,10 @@ class HistogramLikelihood(TapLikelihood):
 
     Args:
         n_bins: uniform bins per taxel (the paper: 100).
-        pseudo_count: added to every bin before normalising (the posterior predictive of a
-            symmetric Dirichlet prior, this its concentration per bin), so an empty bin is
+        pseudo_count: the concentration per bin of the symmetric Dirichlet prior over each
+            class and taxel's bin probabilities (`bin_prior`); the likelihood is that prior's
+            posterior predictive given the training counts, ``(count + pseudo_count) / (N +
+            n_bins * pseudo_count)``: Eq. 3's smoothing in its principled form, an empty bin
             unlikely but never impossible. The paper gives none; the default is calibrated with
             the simulated world (`palpate.analysis.calibration`): a reading in a bin its class
             never saw costs ``log(count / pseudo_count)``, most of what a tap's evidence is.
@@ -74,12 +76,17 @@ class HistogramLikelihood(TapLikelihood):
         flat = (cls[:, :, None, None, None] * N_TAXELS + np.arange(N_TAXELS)) * self.n_bins + bins
         counts = np.bincount(flat.ravel(), minlength=classes.n_classes * N_TAXELS * self.n_bins)
         counts = counts.reshape(classes.n_angles, classes.n_positions, N_TAXELS, self.n_bins)
-        counts = counts + self.pseudo_count
-        log_probs = np.log(counts) - np.log(counts.sum(-1, keepdims=True))
+        # the Dirichlet posterior's concentration; its mean is the posterior predictive
+        concentration = counts + self.pseudo_count
+        log_probs = np.log(concentration) - np.log(concentration.sum(-1, keepdims=True))
         return HistogramParams(
             jnp.asarray(log_probs, jnp.float32), jnp.asarray(low, jnp.float32),
             jnp.asarray(width, jnp.float32),
         )  # fmt: skip
+
+    def bin_prior(self) -> dist.Dirichlet:
+        """The prior over one class and taxel's ``n_bins`` bin probabilities (see `fit`)."""
+        return dist.Dirichlet(jnp.full(self.n_bins, self.pseudo_count))
 
     @staticmethod
     def class_grid(params: HistogramParams) -> tuple[int, int]:

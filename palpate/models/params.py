@@ -1,4 +1,5 @@
-"""Fitted likelihood parameters in a file (``.npz``), so a live session need not refit."""
+"""Fitted likelihood parameters in a file (``.npz``), so a live session need not refit; and a
+class prior in a file (``.npz``), for the command line's ``--prior``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["load_params", "save_params"]
+from palpate.models.classes import ClassPrior, ClassSpace
+
+__all__ = ["load_params", "load_prior", "save_params", "save_prior"]
 
 
 def save_params(path: str | os.PathLike, likelihood, params) -> Path:
@@ -49,3 +52,34 @@ def load_params(path: str | os.PathLike):
         raise ValueError(f"{path} holds {sorted(arrays)}; {likelihood.name} parameters are "
                          f"{list(kind._fields)}")  # fmt: skip
     return likelihood, kind(**arrays)
+
+
+def save_prior(path: str | os.PathLike, prior: ClassPrior) -> Path:
+    """Write a `ClassPrior`'s tables (those not None) as ``angle_probs`` and ``position_probs``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {k: np.asarray(v) for k, v in prior._asdict().items() if v is not None}
+    with path.open("wb") as file:
+        np.savez(file, **arrays)
+    return path
+
+
+def load_prior(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> ClassPrior:
+    """The `ClassPrior` in a file (``.npz`` with ``angle_probs`` and/or ``position_probs``; a
+    table left out is uniform), checked against ``classes``; ValueError saying what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no prior file at {path}")
+    try:
+        with np.load(path) as arrays:
+            stored = {key: arrays[key] for key in arrays.files}
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path} is not a prior file (.npz): {error}") from error
+    unknown = set(stored) - set(ClassPrior._fields)
+    if unknown or not stored:
+        raise ValueError(f"{path} must hold angle_probs and/or position_probs, got "
+                         f"{sorted(stored)}")  # fmt: skip
+    try:
+        return ClassPrior(**stored).check(classes)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from error

@@ -9,7 +9,7 @@ from jax.scipy.special import logsumexp
 from palpate.adaptation import Active, Weighted, predict, strategy_named
 from palpate.adaptation.strategies import mix
 from palpate.exploration.contour import follow_edges
-from palpate.models import ClassSpace
+from palpate.models import ClassPrior, ClassSpace
 
 SPACE = ClassSpace()
 COMBINATIONS = [("paper", "paper"), ("paper", "dbn"), ("bayes", "paper"), ("bayes", "dbn")]
@@ -39,12 +39,18 @@ def conclude_sequence(strategy, posteriors):
     return out
 
 
+def random_class_prior(seed):
+    rng = np.random.default_rng(seed)
+    return ClassPrior(rng.dirichlet(np.ones(72)), rng.dirichlet(np.ones(18), size=72)).check(SPACE)
+
+
+@pytest.mark.parametrize("class_prior", [None, random_class_prior(4)], ids=["flat", "given"])
 @pytest.mark.parametrize("name", ["weighted_prior", "weighted_posterior"])
-def test_weighted_strategies_apply_eq_11_or_12_with_their_alpha(name):
-    strategy = strategy_named(name, "bayes", "dbn")
+def test_weighted_strategies_apply_eq_11_or_12_with_their_alpha(name, class_prior):
+    strategy = strategy_named(name, "bayes", "dbn", class_prior)
     posteriors = [random_posterior(k) for k in jax.random.split(jax.random.PRNGKey(1), 5)]
     steps = conclude_sequence(strategy, posteriors)
-    flat = SPACE.log_prior()
+    flat = SPACE.log_prior() if class_prior is None else class_prior.log_prior(SPACE)
     for t, (prior, decision, state, adaptation) in enumerate(steps):
         if t < 2:  # no prediction before Delta is learnt from a pair of decisions
             np.testing.assert_allclose(prior, flat)
@@ -62,6 +68,25 @@ def test_weighted_strategies_apply_eq_11_or_12_with_their_alpha(name):
         else:
             np.testing.assert_allclose(prior, flat)
             np.testing.assert_allclose(decision, mix(alpha, prediction, posteriors[t]), atol=1e-5)
+
+
+def test_active_perception_starts_every_decision_from_the_class_prior(fitted):
+    """A prior with all its mass on the true angle: every decision finds it, even on one tap
+    over air, where the flat prior errs."""
+    likelihood, params, environment = fitted
+    angles = np.full(6, 90.0)
+    sure = np.zeros(72)
+    sure[18] = 1.0  # 90 deg
+    errors = {}
+    for name, class_prior in [("flat", None), ("sure", ClassPrior(sure).check(SPACE))]:
+        strategy = strategy_named("active", class_prior=class_prior)
+        np.testing.assert_allclose(strategy.prior((), SPACE)[0], SPACE.log_prior(
+            None if class_prior is None else sure))  # fmt: skip
+        record = follow_edges(jax.random.PRNGKey(0), 0.0, angles,
+                              observe=environment.observer(likelihood, params), strategy=strategy,
+                              classes=SPACE, max_taps=50, u_fix=9, start_offset_mm=8.5)  # fmt: skip
+        errors[name] = np.asarray(record.angle_class) != np.asarray(record.true_angle_class)
+    assert not errors["sure"].any() and errors["flat"].any()
 
 
 def test_strategy_named():

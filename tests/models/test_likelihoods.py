@@ -110,6 +110,22 @@ def test_histogram_equals_a_per_sample_loop(small_train, small_test):
     np.testing.assert_allclose(got, expected.ravel(), rtol=1e-5, atol=1e-6)
 
 
+def test_histogram_is_the_posterior_predictive_of_its_dirichlet_prior(small_train, small_test):
+    """Each class and taxel's bin probability is the Dirichlet-multinomial posterior predictive
+    of one reading, given the class's training readings of that taxel."""
+    likelihood = HistogramLikelihood(n_bins=20, pseudo_count=0.3)
+    params = likelihood.fit(small_train, SMALL)
+    bins = np.asarray(likelihood.observation(params, small_train["taps"].values))
+    bins = bins.reshape(4, 3, -1, 12)  # [angle, position, reading, taxel]
+    counts = (bins[..., None] == np.arange(20)).sum(2)  # [angle, position, taxel, bin]
+    posterior = np.asarray(likelihood.bin_prior().concentration, np.float64) + counts
+    one_reading = np.eye(20)
+    predictive = np.array([[[scipy.stats.dirichlet_multinomial(alpha, 1).logpmf(one_reading)
+                             for alpha in taxels] for taxels in row]
+                           for row in posterior])  # [angle, position, taxel, bin]  # fmt: skip
+    np.testing.assert_allclose(params.log_probs, predictive, atol=2e-6)
+
+
 @pytest.mark.parametrize("covariance", ["diag", "full"])
 def test_gaussian_equals_scipy_per_sample(covariance, small_train, small_test):
     likelihood = GaussianLikelihood(covariance=covariance, reduction="sum")

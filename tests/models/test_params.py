@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from palpate.models import likelihood_named
-from palpate.models.params import load_params, save_params
+from palpate.models import ClassPrior, likelihood_named
+from palpate.models.params import load_params, load_prior, save_params, save_prior
 
 
 @pytest.mark.parametrize("name", ["histogram", "gaussian-full", "mixture"])
@@ -41,3 +41,22 @@ def test_a_plug_ins_dict_of_parameters_round_trips_under_its_reference(tmp_path,
     taps = test["taps"].values[::9, ::30].reshape(-1, 100, 12)
     np.testing.assert_array_equal(loaded_likelihood.log_likelihood(loaded, taps),
                                   likelihood.log_likelihood(params, taps))  # fmt: skip
+
+
+def test_a_class_prior_round_trips_and_bad_ones_are_refused(tmp_path):
+    rng = np.random.default_rng(0)
+    prior = ClassPrior(rng.dirichlet(np.ones(72)), rng.dirichlet(np.ones(18), size=72))
+    loaded = load_prior(save_prior(tmp_path / "prior.npz", prior))
+    np.testing.assert_allclose(loaded.angle_probs, prior.angle_probs, rtol=1e-6)
+    np.testing.assert_allclose(loaded.position_probs, prior.position_probs, rtol=1e-6)
+    shared = load_prior(save_prior(tmp_path / "shared.npz", ClassPrior(None, np.full(18, 1 / 18))))
+    assert shared.angle_probs is None and shared.position_probs.shape == (18,)
+    for arrays, message in [
+        ({"angle_probs": np.full(36, 1 / 36)}, r"angle_probs must have shape \(72,\)"),
+        ({"angle_probs": np.full(72, 1 / 70)}, "angle_probs must sum to 1"),
+        ({"position_probs": -np.ones(18)}, "finite probabilities >= 0"),
+        ({"angle": np.ones(72)}, "must hold angle_probs and/or position_probs"),
+    ]:
+        np.savez(tmp_path / "bad.npz", **arrays)
+        with pytest.raises(ValueError, match=message):
+            load_prior(tmp_path / "bad.npz")
