@@ -190,11 +190,20 @@ def _sigterm_interrupts():
 def _live(args) -> None:
     from palpate.io.can import SkinId
     from palpate.io.live import run_live
+    from palpate.io.rig import MAX_FAULT_RATE
     from palpate.io.session import Session
+    from palpate.world.protocols import Workspace
 
     if not args.simulate and not (args.interface and args.channel and args.rcx):
         raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
     skin = SkinId(args.board, args.triangle)
+    if args.decisions < 1 or not 0 <= args.faults <= MAX_FAULT_RATE or not 0 <= args.seed < 2**32:
+        raise ValueError(
+            f"--decisions must be >= 1, --faults in [0, {MAX_FAULT_RATE}] and --seed in "
+            f"[0, 2**32), got {args.decisions}, {args.faults} and {args.seed}"
+        )
+    if args.start:
+        Workspace().check(*args.start)  # before a session directory is made
     config = {name: getattr(args, name) for name in ("likelihood", "params", "strategy",
               "forward", "confidence", "prior", "threshold", "max_taps", "decisions", "simulate",
               "interface", "channel", "rcx", "faults", "seed", "object", "start")}  # fmt: skip
@@ -255,6 +264,8 @@ def _replay(args) -> None:
     from palpate.io.session import read_session, replay
 
     recording = read_session(args.session)
+    for problem in recording.problems:
+        print(f"palpate: warning: {problem}", file=sys.stderr)
     config = dict(recording.config)
     chosen = ("likelihood", "params", "strategy", "forward", "confidence", "prior", "threshold")
     if args.likelihood not in (None, config["likelihood"]) and args.params is None:

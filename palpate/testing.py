@@ -39,7 +39,7 @@ def check_likelihood(likelihood, params, taps, moves=None, *, classes: ClassSpac
     taps = check_taps(taps)
     taps = taps[None] if np.ndim(taps) == 2 else taps
     name = getattr(likelihood, "name", type(likelihood).__name__)
-    likelihood.check_classes(params, classes)
+    likelihood.check_params(params, classes)
     log_liks = np.asarray(likelihood.log_likelihood(params, taps))
     expected = (len(taps), classes.n_classes)
     assert log_liks.shape == expected, (

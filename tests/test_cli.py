@@ -43,6 +43,18 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert main(["dataset", "info", str(tmp_path / "absent.nc")]) == 2
     assert "no dataset" in capsys.readouterr().err
     assert main(["dataset", "plot", "x.nc", "--out", "y.png", "--orientations", "3"]) == 2
+    from palpate.io import datasets
+
+    taps = xr.Dataset({"taps": (("tap", "sample", "taxel"), np.zeros((2, 100, 12), np.uint8)),
+                       "x_mm": ("tap", np.zeros(2)), "y_mm": ("tap", np.zeros(2)),
+                       "decision": ("tap", np.zeros(2, int))})  # fmt: skip
+    session = datasets.save(taps, tmp_path / "taps.nc")
+    capsys.readouterr()
+    assert main(["dataset", "plot", str(session), "--out", str(tmp_path / "p.png")]) == 2
+    assert "not a collection along the band" in capsys.readouterr().err
+    assert main(["dataset", "info", str(datasets.save(taps.isel(tap=slice(0, 0)),
+                                                      tmp_path / "none.nc"))]) == 0  # fmt: skip
+    assert "counts: none (no taps)" in capsys.readouterr().out
 
 
 def test_likelihood_compare(simulated_dir, tmp_path, capsys):
@@ -161,6 +173,14 @@ def test_reproduce_refuses_bad_thresholds_and_strategies(default_pair, capsys):
     assert "unknown strategy 'greedy'" in capsys.readouterr().err
     assert main(["reproduce", "--prior", "absent.npz", "--quiet", "--runs", "1"]) == 2
     assert "no prior file at absent.npz" in capsys.readouterr().err
+    for bad, says in [(["--strategies", ","], "strategies must be named once each"),
+                      (["--strategies", "active,active"], "strategies must be named once each"),
+                      (["--thresholds", "0.5", "0.5"], r"thresholds must differ, got \[0.5, 0.5\]"),
+                      (["--seed", "99999999999999999999999"], r"seed must be in \[0, 2\*\*32\)"),
+                      (["--out", "/dev/null/report"], "Not a directory")]:  # fmt: skip
+        assert main(["reproduce", "--quiet", "--runs", "1", *bad]) == 2, bad
+        error = capsys.readouterr().err
+        assert re.search(says, error) and error.count("\n") == 1, (bad, error)
     assert main(["reproduce", "--bayes-runs", "-1", "--quiet", "--runs", "1"]) == 2
     assert "bayes_runs must be >= 0" in capsys.readouterr().err
 
@@ -201,6 +221,15 @@ def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
     assert "holds histogram parameters, not gaussian" in capsys.readouterr().err
     assert main(["live", "--interface", "virtual"]) == 2
     assert "needs --interface, --channel and --rcx" in capsys.readouterr().err
+    for board in ("16", "-1"):
+        assert main(["live", "--simulate", "--board", board, "--session", str(tmp_path / "b")]) == 2
+        assert "board must be in [0, 15]" in capsys.readouterr().err
+    for bad, says in [(["--decisions", "0"], "--decisions must be >= 1"),
+                      (["--faults", "0.6"], "--faults in [0, 0.5]"),
+                      (["--start", "700", "10"], "x_mm=700 is outside the workspace")]:  # fmt: skip
+        assert main(["live", "--simulate", "--session", str(tmp_path / "b"), *bad]) == 2
+        assert says in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()
 
 
 def test_live_on_the_real_rig_without_nxt_python_says_what_to_install(tmp_path, capsys):

@@ -34,7 +34,11 @@ def tap_pressure(taps: xr.DataArray, n_rest: int = 5) -> xr.DataArray:
 
 
 def plot_taxel_pressures(ds: xr.Dataset, orientations_deg=(0.0, 80.0, 160.0)) -> plt.Figure:
-    """The paper's Figure 3: normalised taxel pressure along the band for a few orientations."""
+    """The paper's Figure 3: normalised taxel pressure along the band for a few orientations,
+    of a collection (a live session's taps lie along no band: ValueError)."""
+    if "orientation_deg" not in ds.variables or "displacement_mm" not in ds.variables:
+        raise ValueError("the dataset is not a collection along the band (orientation x step); "
+                         "a live session's taps.nc has no band to draw")  # fmt: skip
     missing = [o for o in orientations_deg if o not in ds.orientation_deg.values]
     if missing:
         raise ValueError(

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from palpate.adaptation import STRATEGIES, strategy_named
 from palpate.analysis.likelihoods import compare_likelihoods, write_comparison
@@ -57,13 +58,22 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
         prior = load_prior(prior)
     elif prior is not None:
         described = "given as a ClassPrior"
+    if not strategies or len(set(strategies)) != len(strategies):
+        raise ValueError(
+            f"strategies must be named once each, at least one, got {list(strategies)}"
+        )
     strategies = [strategy_named(name, forward, confidence, prior) for name in strategies]
     compared = [likelihood_named(name) for name in dict.fromkeys(compare)]
     thresholds = check_thresholds(thresholds, ndim=1)
+    if len(np.unique(thresholds)) != len(thresholds):
+        raise ValueError(f"thresholds must differ, got {thresholds.tolist()}")
     if environment not in ENVIRONMENTS:
         raise ValueError(f"unknown environment {environment!r}; choose one of {ENVIRONMENTS}")
+    if not 0 <= seed < 2**32:
+        raise ValueError(f"seed must be in [0, 2**32), got {seed}")
     check_bayes_runs(bayes_runs)
     out, timings, start = Path(out), {}, time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)  # an unwritable --out fails now, not after the work
 
     def lap(stage):
         timings[stage] = round(time.perf_counter() - start - sum(timings.values()), 1)

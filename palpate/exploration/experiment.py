@@ -86,7 +86,7 @@ def run_experiment(
     if min(counts.values()) < 1:
         raise ValueError(f"{', '.join(counts)} must be >= 1, got {list(counts.values())}")
     strategies = [strategy_named(s) if isinstance(s, str) else s for s in strategies]
-    likelihood.check_classes(params, classes)
+    likelihood.check_params(params, classes)
     key = jax.random.PRNGKey(0) if key is None else key
     step_mm, u_fix = following_defaults(contour, classes, step_mm, u_fix)
     observe = environment.observer(likelihood, params)

@@ -12,6 +12,8 @@ sample is either exactly what the fingertip sent or absent.
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections import Counter
 from typing import NamedTuple
 
@@ -31,20 +33,43 @@ __all__ = [
 N_TAXELS = 12
 HEAD, TAIL = 0x40, 0xC0
 DROP_REASONS = ("bad_dlc", "bad_header", "orphan_tail", "missing_tail", "duplicate",
-                "out_of_order")  # fmt: skip
+                "out_of_order", "bad_frame")  # fmt: skip
 """Why a frame was dropped: a DLC its kind never has; a first byte neither 0x40 nor 0xC0; a
-tail with no head within ``max_gap_s`` before it; a head whose tail never came in time (the next
-head came first, the gap was too long, or the stream ended); the same frame twice; a timestamp
-earlier than the last frame's. Frames carry no sequence number, so time is what ties a tail to
-its head: a tail half a sample period late may be the next sample's."""
+tail with no head of its id within ``max_gap_s`` before it; a head whose tail never came in time
+(the next head came first, the gap was too long, or the stream ended); the same frame twice; a
+timestamp earlier than the last frame's; a frame the classic fingertip never sends (CAN FD) or
+whose timestamp is not a finite number.
+
+Residual risk. Frames carry no sequence number, so time is what ties a tail to its head: a tail
+half a sample period late may be the next sample's. Where a sample's tail and the next one's head
+are both lost and the timestamps are compressed (host-stamped frames read in a burst after a
+stall), the head of one sample and the tail of the next arrive within ``max_gap_s`` and are
+spliced; nothing in the frames tells them apart. Stamping frames on the interface (as SocketCAN
+and most USB adapters do) keeps the gaps real."""
 
 
-class SkinId(NamedTuple):
-    """Which fingertip: the board and triangle of its frames and the message classes accepted."""
-
+class _SkinFields(NamedTuple):
     board: int = 14
     triangle: int = 0
     classes: tuple[int, ...] = (3, 4)
+
+
+class SkinId(_SkinFields):
+    """Which fingertip: the board (0-15) and triangle (0-15) of its frames and the message
+    classes accepted (0-7), the three fields of an 11-bit identifier; ValueError for any other
+    (a board of 16 would listen to board 0's class 3)."""
+
+    def __new__(cls, board: int = 14, triangle: int = 0, classes: tuple[int, ...] = (3, 4)):
+        for name, values, high in (("board", [board], 15), ("triangle", [triangle], 15),
+                                   ("message class", list(classes), 7)):  # fmt: skip
+            for value in values:
+                if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                    raise ValueError(f"the skin's {name} must be an integer, got {value!r}")
+                if not 0 <= value <= high:
+                    raise ValueError(f"the skin's {name} must be in [0, {high}], got {value}")
+        if not classes:
+            raise ValueError("the skin needs at least one message class")
+        return super().__new__(cls, int(board), int(triangle), tuple(int(c) for c in classes))
 
     def arbitration_ids(self) -> set[int]:
         return {(c << 8) | (self.board << 4) | self.triangle for c in self.classes}
@@ -74,13 +99,15 @@ class FrameDecoder:
     def __init__(self, skin: SkinId = SkinId(), max_gap_s: float = 0.01):
         self.ids, self.max_gap_s = skin.arbitration_ids(), max_gap_s
         self.dropped = Counter({reason: 0 for reason in DROP_REASONS})
-        self._head = None  # (timestamp, taxels 0-6) of a head waiting for its tail
+        self._head = None  # (timestamp, taxels 0-6, id) of a head waiting for its tail
         self._last = None  # (timestamp, data) of the last frame accepted
 
     def push(self, message: can.Message):
         if (message.arbitration_id not in self.ids or message.is_extended_id
                 or message.is_remote_frame or message.is_error_frame):  # fmt: skip
             return None
+        if message.is_fd or not math.isfinite(message.timestamp):
+            return self._drop("bad_frame")
         data = bytes(message.data[: message.dlc])
         key, last = (message.timestamp, data), self._last
         if last is not None and key == last:
@@ -93,12 +120,13 @@ class FrameDecoder:
                 return self._drop("bad_dlc")
             if self._head is not None:
                 self.dropped["missing_tail"] += 1
-            self._head = (message.timestamp, data[1:8])
+            self._head = (message.timestamp, data[1:8], message.arbitration_id)
         elif kind == TAIL:
             if len(data) not in (6, 8):
                 return self._drop("bad_dlc")
             head = self._head
-            if head is not None and message.timestamp - head[0] > self.max_gap_s:
+            if head is not None and (message.timestamp - head[0] > self.max_gap_s
+                                     or message.arbitration_id != head[2]):  # fmt: skip
                 self.dropped["missing_tail"] += 1
                 head = None
             self._head = None

@@ -100,10 +100,13 @@ class CanFingertip:
                 arrived, frame = self._frames.get(timeout=self.timeout_s)
             except queue.Empty:
                 ids = ", ".join(f"0x{i:03X}" for i in sorted(self.skin.arbitration_ids()))
+                dropped = {k: v for k, v in self.decoder.dropped.items() if v}
+                why = (f"frames of its ids came but {sum(dropped.values())} were dropped "
+                       f"({dropped}): check the wiring and the fingertip's firmware" if dropped
+                       else "check the bus, its bitrate and the skin's ids")  # fmt: skip
                 raise SensorTimeout(
                     f"no frame of the fingertip (ids {ids}) for {self.timeout_s:g} s while "
-                    f"waiting for {waiting_for.format(index + 1)}; check the bus, its bitrate "
-                    f"and the skin's ids"
+                    f"waiting for {waiting_for.format(index + 1)}; {why}"
                 ) from None
             decoded = self.decoder.push(frame)
             if decoded is not None:

@@ -10,6 +10,7 @@ import hashlib
 import os
 from pathlib import Path
 
+import h5py
 import jax
 import numpy as np
 import platformdirs
@@ -27,6 +28,7 @@ __all__ = [
     "default",
     "describe",
     "load",
+    "refuse_foreign_storage",
     "save",
     "session",
     "simulate",
@@ -56,11 +58,34 @@ def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Data
     if not path.is_file():
         raise FileNotFoundError(f"no dataset at {path}")
     try:
+        refuse_foreign_storage(path)
         ds = xr.load_dataset(path, engine="h5netcdf")
     except OSError as error:
         raise DatasetError(f"{path} is not a netCDF/HDF5 file: {error}") from error
     validate(ds, classes, source=str(path), kind=kind_of(ds))
     return ds
+
+
+def refuse_foreign_storage(path: Path) -> None:
+    """DatasetError if a variable of the HDF5 file keeps its data elsewhere (external storage,
+    a virtual dataset, an external link): reading it would read another file of this machine."""
+    foreign = []
+
+    def visit_link(name, link):
+        if isinstance(link, h5py.ExternalLink):
+            foreign.append(f"{name} (an external link)")
+
+    def visit(name, item):
+        if isinstance(item, h5py.Dataset) and (item.external or item.is_virtual):
+            foreign.append(name)
+
+    with h5py.File(path, "r") as file:
+        file.visititems_links(visit_link)
+        if not foreign:  # visiting the items would open an external link's file
+            file.visititems(visit)
+    if foreign:
+        raise DatasetError(f"{path} keeps data outside itself (external storage or virtual "
+                           f"datasets: {', '.join(foreign)}); refused")  # fmt: skip
 
 
 def _split_key(seed: int, split: str):
@@ -135,12 +160,15 @@ def default(split: str, seed: int = 0) -> xr.Dataset:
 def describe(ds: xr.Dataset) -> str:
     """A short human-readable summary of a tap dataset."""
     taps = ds["taps"]
-    rest = np.median(taps.isel(sample=slice(0, 5)).values)
     lines = ["taps: " + ", ".join(f"{d}={n}" for d, n in taps.sizes.items()) + f" ({taps.dtype})"]
     lines += [f"{name}: {float(ds[name].min()):g}..{float(ds[name].max()):g}"
               for name in ("orientation_deg", "displacement_mm", "x_mm", "y_mm")
               if name in ds.variables and ds[name].size]  # fmt: skip
-    lines.append(f"counts: min {int(taps.min())}, max {int(taps.max())}, rest (median of first "
-                 f"samples) {rest:g}")  # fmt: skip
+    if taps.size:
+        rest = np.median(taps.isel(sample=slice(0, 5)).values)
+        lines.append(f"counts: min {int(taps.min())}, max {int(taps.max())}, rest (median of "
+                     f"first samples) {rest:g}")  # fmt: skip
+    else:
+        lines.append("counts: none (no taps)")
     lines += [f"{k}: {v}" for k, v in ds.attrs.items()]
     return "\n".join(lines)

@@ -65,7 +65,7 @@ class LivePerception:
                  step_mm: float | None = None, u_fix: int | None = None):  # fmt: skip
         if max_taps < 1:
             raise ValueError(f"max_taps must be >= 1, got {max_taps}")
-        likelihood.check_classes(params, classes)
+        likelihood.check_params(params, classes)
         self.params, self.classes, self.max_taps = params, classes, max_taps
         self.threshold = np.float32(check_thresholds(threshold, ndim=0))
         self.step_mm, self.u_fix = following_defaults(contour, classes, step_mm, u_fix)
@@ -118,6 +118,11 @@ def run_live(platform, perception: LivePerception, *, n_decisions: int, session=
         while True:
             tap, at = platform.tap(), np.asarray(state.xy)
             state = p.tap(p.params, state, tap, p.threshold)
+            if not (np.isfinite(np.asarray(state.xy)).all()
+                    and bool(jnp.isfinite(state.evidence.log_belief).any())):  # fmt: skip
+                raise RuntimeError(f"decision {index}: the belief or the next move is not finite "
+                                   "(the likelihood gave NaN or -inf for every class); no move "
+                                   "was sent")  # fmt: skip
             done = not bool(running(state.evidence, p.max_taps))
             if done:  # decide first: recording the tap is not on the way to the decision
                 strategy_state, conclusion, next_xy = p.conclude(strategy_state, state)

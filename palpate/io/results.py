@@ -8,6 +8,7 @@ from pathlib import Path
 import xarray as xr
 
 from palpate.exploration.experiment import RESULT_DIMS, RESULT_VARIABLES
+from palpate.io.datasets import refuse_foreign_storage
 
 __all__ = ["load_results", "save_results"]
 
@@ -27,10 +28,17 @@ def load_results(path) -> xr.Dataset:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no results file {path}")
-    results = xr.load_dataset(path, engine="h5netcdf")
+    try:
+        refuse_foreign_storage(path)
+        results = xr.load_dataset(path, engine="h5netcdf")
+    except OSError as error:
+        raise ValueError(f"{path} is not a netCDF/HDF5 file: {error}") from error
     problems = [f"no {name}" if name not in results else f"{name} not on {RESULT_DIMS}"
                 for name in RESULT_VARIABLES if name not in results
                 or (name != "run_key" and results[name].dims != RESULT_DIMS)]  # fmt: skip
+    problems += [f"{name} holds {results[name].dtype}, not numbers" for name in RESULT_VARIABLES
+                 if name in results and results[name].dtype.kind not in "biuf"]  # fmt: skip
+    problems += [f"no {dim}s" for dim in RESULT_DIMS if results.sizes.get(dim, 1) == 0]
     if problems:
         raise ValueError(f"{path} does not hold experiment results (palpate reproduce writes "
                          f"them): {'; '.join(problems)}")  # fmt: skip

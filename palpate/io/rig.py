@@ -23,6 +23,7 @@ import numpy as np
 from palpate.io.can import SkinId, encode_samples
 from palpate.io.can_fingertip import CanFingertip
 from palpate.io.rcx import RcxAxes
+from palpate.models.data import N_SAMPLES
 from palpate.world.fingertip import FingertipParams, SimulatedFingertip, draw_session
 from palpate.world.platform import SimulatedPlatform
 from palpate.world.protocols import Workspace, WorkspaceError
@@ -90,6 +91,9 @@ class NxtTapper:
             self.brick.close()
 
 
+MAX_FAULT_RATE = 0.5  # past it most frames are spoilt: a test of nothing
+
+
 class PublishingTapper:
     """A simulated tap whose frames go out on a CAN bus, as the fingertip would send them,
     stamped by the fingertip's clock (a virtual bus keeps them with ``preserve_timestamps``).
@@ -102,7 +106,9 @@ class PublishingTapper:
             (a first byte that is no header, or a cut DLC), to exercise the decoder's bookkeeping.
         seed: the seed of the faults.
         rest_after: samples at rest sent after the tap: the real fingertip never stops sending,
-            so a tap's window still fills when some of its samples were lost.
+            so a tap's window still fills when some of its samples were lost. None: 20, and
+            enough more to make up the samples ``fault_rate`` spoils (each spoilt frame loses
+            its sample) with six standard deviations to spare.
         delivered: ``(n_frames) -> None``, called after each tap with the frames sent so far;
             it blocks until the receiver has them all (`CanFingertip.wait_received`), so the
             next tap's window cannot open on this tap's last frames still in flight.
@@ -110,9 +116,14 @@ class PublishingTapper:
     """
 
     def __init__(self, bus, source, skin: SkinId = SkinId(), *, fault_rate: float = 0.0,
-                 seed: int = 0, rest_after: int = 20, delivered=None, **encoding):  # fmt: skip
-        if not 0.0 <= fault_rate <= 1.0:
-            raise ValueError(f"fault_rate must be in [0, 1], got {fault_rate}")
+                 seed: int = 0, rest_after: int | None = None, delivered=None,
+                 **encoding):  # fmt: skip
+        if not 0.0 <= fault_rate <= MAX_FAULT_RATE:
+            raise ValueError(f"fault_rate must be in [0, {MAX_FAULT_RATE}], got {fault_rate}")
+        if rest_after is None:  # a sample survives when both its frames do
+            kept = (1.0 - fault_rate) ** 2
+            spread = math.sqrt(N_SAMPLES * (1.0 - kept)) / kept
+            rest_after = 20 + math.ceil(N_SAMPLES * (1.0 / kept - 1.0) + 6.0 * spread)
         self.bus, self.source, self.skin, self.encoding = bus, source, skin, encoding
         self.fault_rate, self.rest_after, self.delivered = fault_rate, rest_after, delivered
         self.rng, self.spoilt, self.n_sent = np.random.default_rng(seed), 0, 0
@@ -176,6 +187,11 @@ class RigPlatform:
     def _move(self, x_mm, y_mm):
         self.workspace.check(x_mm, y_mm)
         length = math.dist(self.axes.position(), (float(x_mm), float(y_mm)))
+        if self.max_move_mm is not None and not math.isfinite(length):
+            raise WorkspaceError(
+                f"the axes' position {self.axes.position()} is not known, so no move is bounded "
+                f"by max_move_mm={self.max_move_mm:g}"
+            )
         if self.max_move_mm is not None and length > self.max_move_mm:
             raise WorkspaceError(
                 f"a move of {length:.1f} mm to ({x_mm:.2f}, {y_mm:.2f}) is longer than "

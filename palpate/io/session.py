@@ -40,6 +40,13 @@ class Session:
         self.directory = Path(directory)
         if (self.directory / "session.jsonl").exists():
             raise FileExistsError(f"{self.directory} already holds a session; choose another")
+        if Path(frames_name).name != frames_name:
+            raise ValueError(f"frames_name must be a file name, got {frames_name!r}")
+        paths = {name: self.directory / name for name in (frames_name, "taps.nc", "session.jsonl")}
+        taken = [name for name, p in paths.items() if p.exists() or p.is_symlink()]
+        if taken:  # another's data, or a link that would write through to another file
+            raise FileExistsError(f"{self.directory} already holds {', '.join(taken)} that are "
+                                  "not a session's own; choose another directory")  # fmt: skip
         self.directory.mkdir(parents=True, exist_ok=True)
         self.config = {**config, "frames": frames_name}
         self.frames = can.Logger(self.directory / frames_name)
@@ -92,6 +99,7 @@ class Recording(NamedTuple):
         decisions: the recorded decisions, as dicts of `LiveDecision` fields.
         dropped: frames the decoder dropped over the whole log, by reason.
         status: how the session ended (None if it was killed before it could say).
+        problems: what of the record was missing or damaged, and what was read instead.
     """
 
     config: dict
@@ -100,53 +108,138 @@ class Recording(NamedTuple):
     decisions: list
     dropped: dict
     status: str | None
+    problems: list
 
 
 def read_session(directory) -> Recording:
-    """Read a session's record. The taps are decoded again from its frames log (taken from
-    ``taps.nc`` where no CAN fingertip took them) and checked against ``taps.nc``. A killed
-    session's last line may be cut short: it is ignored."""
+    """Read a session's record. The taps are decoded again from its frames log and checked
+    against ``taps.nc``; a tap the log lacks (no CAN fingertip took it, or the log is missing or
+    cut short) is read from ``taps.nc``. A line of ``session.jsonl`` cut short is skipped: the
+    last one silently (a kill cuts it), any other with a problem said. Nothing is dropped
+    without a word in ``problems``; ValueError only where a tap is in neither record."""
     directory = Path(directory)
     path = directory / "session.jsonl"
     if not path.is_file():
         raise FileNotFoundError(f"no session.jsonl in {directory}: not a live session's record")
-    events = []
-    for line in path.read_text().splitlines():
+    lines, events, problems = path.read_text().splitlines(), [], []
+    for number, line in enumerate(lines, 1):
         try:
             events.append(json.loads(line))
         except json.JSONDecodeError:
-            break  # a line cut short by a kill: nothing after it was written either
-    if not events or events[0].get("event") != "start":
+            if number < len(lines):  # the last line is the one a kill cuts short
+                problems.append(f"line {number} of session.jsonl is not JSON; skipped")
+    if not events or not isinstance(events[0], dict) or events[0].get("event") != "start":
         raise ValueError(f"{path} does not begin with the session's start event")
     config = events[0]
-    taps = [e for e in events if e["event"] == "tap"]
+    _check_config(config, path)
+    known = [e for e in events[1:] if isinstance(e, dict) and e.get("event") in EVENTS]
+    if len(known) < len(events) - 1:
+        problems.append(f"{len(events) - 1 - len(known)} lines of session.jsonl are no event "
+                        f"palpate records ({', '.join(EVENTS)}); skipped")  # fmt: skip
+    decisions = [e for e in known if e["event"] == "decision"]
+    if not all(isinstance(d.get("angle_deg"), int | float) and _is_count(d.get("taps"))
+               for d in decisions):  # fmt: skip
+        raise ValueError(f"{path}: a decision event lacks its angle_deg or taps")
+    events = [config, *known]
+    taps = [e for e in events if e.get("event") == "tap"]
+    for event in taps:
+        first, where = event.get("first_sample"), (event.get("x_mm"), event.get("y_mm"))
+        if not (_is_count(event.get("index")) and (first is None or _is_count(first))
+                and all(isinstance(v, int | float) for v in where)):  # fmt: skip
+            raise ValueError(f"{path}: a tap event is damaged: {event}")
     board, triangle, classes = config.get("skin", SkinId())
     skin = SkinId(board, triangle, tuple(classes))
-    with can.LogReader(directory / config["frames"]) as frames:
-        decoded = decode_frames(frames, skin)
+    decoded = _decode_log(directory, config.get("frames", "frames.asc"), skin, problems)
     saved = directory / "taps.nc"
     stored = load(saved)["taps"].values if saved.is_file() else np.empty((0, N_SAMPLES, N_TAXELS))
     cut = []
     for event in taps:
         first, index = event["first_sample"], event["index"]
+        tap = np.empty((0, N_TAXELS))
         if first is not None:
             tap = decoded.samples[first : first + N_SAMPLES]
-        else:  # a platform without a CAN fingertip: taps.nc is the only record
-            tap = stored[index : index + 1].reshape(-1, N_TAXELS)
+        if len(tap) < N_SAMPLES and index < len(stored):  # not in the log: taps.nc has it
+            if first is not None:
+                problems.append(f"tap {index} is not in the frames log; read from taps.nc")
+            tap = stored[index]
         if len(tap) < N_SAMPLES:
-            raise ValueError(f"tap {index} is neither in {config['frames']} "
-                             f"({len(decoded.samples)} samples) nor in taps.nc")  # fmt: skip
+            raise ValueError(f"tap {index} is neither in {config.get('frames')} "
+                             f"({len(decoded.samples)} samples) nor in taps.nc "
+                             f"({len(stored)} taps)")  # fmt: skip
         cut.append(tap)
     cut = np.stack(cut) if cut else np.empty((0, N_SAMPLES, N_TAXELS), np.uint8)
-    if not np.array_equal(stored[: len(cut)], cut[: len(stored)]):
+    indices = np.array([e["index"] for e in taps], int)
+    kept = indices < len(stored)
+    if not np.array_equal(stored[indices[kept]], cut[kept]):
         raise ValueError(f"the taps in {saved} differ from those decoded "
                          f"from {config['frames']}")  # fmt: skip
-    ended = [e["status"] for e in events if e["event"] == "end"]
+    ended = [e["status"] for e in events if e.get("event") == "end"]
     return Recording(
         config, cut, np.array([[e["x_mm"], e["y_mm"]] for e in taps]).reshape(-1, 2),
-        [{k: v for k, v in e.items() if k != "event"} for e in events if e["event"] == "decision"],
-        decoded.dropped, ended[0] if ended else None,
+        [{k: v for k, v in e.items() if k != "event"} for e in events
+         if e.get("event") == "decision"],
+        decoded.dropped, ended[0] if ended else None, problems,
     )  # fmt: skip
+
+
+EVENTS = ("tap", "decision", "end")
+RECORDED = {
+    "likelihood": str,
+    "strategy": str,
+    "forward": str,
+    "confidence": str,
+    "threshold": int | float,
+    "max_taps": int,
+    "params": str | None,
+    "prior": str | None,
+}
+
+
+def _check_config(config: dict, path: Path) -> None:
+    """ValueError naming the first setting of a start event that is not what live records."""
+    for name, kind in RECORDED.items():
+        value = config.get(name)
+        if name in config and (not isinstance(value, kind) or isinstance(value, bool)):
+            raise ValueError(f"{path}: the recorded {name} {value!r} is not a {kind}")
+    skin = config.get("skin", list(SkinId()))
+    if not (
+        isinstance(skin, list | tuple) and len(skin) == 3 and isinstance(skin[2], list | tuple)
+    ):
+        raise ValueError(f"{path}: the recorded skin {skin!r} is not [board, triangle, classes]")
+    if "max_taps" in config and config["max_taps"] < 1:
+        raise ValueError(f"{path}: the recorded max_taps {config['max_taps']} is not >= 1")
+
+
+def _is_count(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _decode_log(directory: Path, name, skin: SkinId, problems: list):
+    """The session's frames log decoded; a log that is missing or names a file outside the
+    session directory decodes to nothing, with the problem said."""
+    if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
+        problems.append(f"the frames log {name!r} is not a file of the session directory; "
+                        "taps are read from taps.nc")  # fmt: skip
+        return decode_frames([], skin)
+    if not (directory / name).is_file():
+        problems.append(f"no frames log {name}; taps are read from taps.nc")
+        return decode_frames([], skin)
+    with can.LogReader(directory / name) as frames:
+        return decode_frames(_readable(frames, name, problems), skin)
+
+
+def _readable(frames, name: str, problems: list):
+    """The frames of a log up to the first it cannot read (a log cut short mid-line)."""
+    frames = iter(frames)
+    while True:
+        try:
+            yield next(frames)
+        except StopIteration:
+            return
+        except (ValueError, IndexError, OSError) as error:
+            problems.append(f"the frames log {name} is cut short ({error}); the taps after it "
+                            "are read from taps.nc")  # fmt: skip
+            return
 
 
 class EndOfRecording(Exception):
@@ -182,6 +275,8 @@ def replay(recording: Recording, perception: LivePerception, *, on_decision=None
     With the recorded settings the decisions are the recorded ones; with others the taps are
     still those taken where the recorded session went. Returns the decisions and the number of
     taps left over (those of a decision the recording ends in the middle of)."""
+    if len(recording.taps) == 0:
+        raise ValueError("the session recorded no taps: there is nothing to replay")
     platform, decisions = ReplayPlatform(recording), []
 
     def collect(decision):

@@ -31,6 +31,7 @@ __all__ = [
     "REDUCTIONS",
     "Likelihood",
     "TapLikelihood",
+    "check_finite",
     "check_likelihood_object",
     "check_taps",
     "training_taps",
@@ -58,8 +59,8 @@ class Likelihood(Protocol):
         """The numpyro program that draws a class and observes taps given it."""
         ...
 
-    def check_classes(self, params, classes: ClassSpace) -> None:
-        """Raise ValueError unless ``params`` were fitted for ``classes``."""
+    def check_params(self, params, classes: ClassSpace) -> None:
+        """Raise ValueError unless ``params`` are finite numbers fitted for ``classes``."""
         ...
 
     def log_density_offset(self, params) -> float:
@@ -70,13 +71,27 @@ class Likelihood(Protocol):
 def check_likelihood_object(likelihood) -> None:
     """TypeError unless ``likelihood`` has what `Likelihood` asks of one (a plug-in's product)."""
     missing = [attribute for attribute in ("name", "scale", "fit", "log_likelihood", "model",
-                                           "check_classes", "log_density_offset")
+                                           "check_params", "log_density_offset")
                if not hasattr(likelihood, attribute)]  # fmt: skip
     if missing:
         raise TypeError(
             f"{type(likelihood).__name__} is not a likelihood: it has no "
             f"{', '.join(missing)} (subclass palpate.models.EmissionLikelihood)"
         )
+
+
+def check_finite(params, name: str) -> None:
+    """ValueError unless every array of ``params`` holds real numbers, none NaN or infinite (a
+    likelihood fed NaN parameters walks a rig as far as its workspace lets it)."""
+    for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
+        if isinstance(leaf, jax.core.Tracer):
+            continue
+        value = np.asarray(leaf)
+        where = jax.tree_util.keystr(path) or "the parameters"
+        if not (np.issubdtype(value.dtype, np.number) and not np.iscomplexobj(value)):
+            raise ValueError(f"{name} parameters: {where} holds {value.dtype}, not real numbers")
+        if not np.isfinite(value).all():
+            raise ValueError(f"{name} parameters: {where} holds NaN or infinite values")
 
 
 def check_taps(taps, name: str = "taps"):
@@ -153,8 +168,9 @@ class TapLikelihood(abc.ABC):
         changes a posterior; it makes held-out log-likelihoods comparable across likelihoods."""
         return 0.0
 
-    def check_classes(self, params, classes: ClassSpace) -> None:
-        """Raise ValueError unless ``params`` were fitted for ``classes``."""
+    def check_params(self, params, classes: ClassSpace) -> None:
+        """Raise ValueError unless ``params`` are finite numbers fitted for ``classes``."""
+        check_finite(params, self.name)
         grid = tuple(int(n) for n in self.class_grid(params))
         if grid != (classes.n_angles, classes.n_positions):
             raise ValueError(
@@ -180,7 +196,7 @@ class TapLikelihood(abc.ABC):
         end's (air, or the flat surface), as the environments serve them. The latent
         ``position`` is the position of the first tap.
         """
-        self.check_classes(params, classes)
+        self.check_params(params, classes)
         if taps is not None:
             taps = jnp.asarray(check_taps(taps), jnp.float32)
             taps = taps[None] if taps.ndim == 2 else taps

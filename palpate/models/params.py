@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from palpate.models.classes import ClassPrior, ClassSpace
+from palpate.models.likelihood import check_finite
 
 __all__ = ["load_params", "load_prior", "save_params", "save_prior"]
 
@@ -22,6 +23,7 @@ def save_params(path: str | os.PathLike, likelihood, params) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fields = params._asdict() if hasattr(params, "_asdict") else dict(params)
+    check_finite(fields, likelihood.name)  # never write parameters no session can use
     arrays = {f"param_{k}": np.asarray(v) for k, v in fields.items()}
     with path.open("wb") as file:
         np.savez_compressed(file, likelihood=np.str_(likelihood.name), **arrays)
@@ -30,21 +32,18 @@ def save_params(path: str | os.PathLike, likelihood, params) -> Path:
 
 def load_params(path: str | os.PathLike):
     """``(likelihood, params)`` from a file written by `save_params`; ValueError if it is not
-    one, or if its arrays are not what that likelihood's parameters hold."""
+    one, or if its arrays are not what that likelihood's parameters hold, or not finite real
+    numbers."""
     from palpate.models import likelihood_named
 
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no parameter file at {path}")
-    try:
-        with np.load(path) as arrays:
-            stored = {key: arrays[key] for key in arrays.files}
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{path} is not a parameter file (.npz): {error}") from error
+    stored = _read_arrays(path, "parameter")
     if "likelihood" not in stored:
         raise ValueError(f"{path} names no likelihood; write it with save_params")
     likelihood = likelihood_named(str(stored.pop("likelihood")))
-    arrays = {key.removeprefix("param_"): jnp.asarray(value) for key, value in stored.items()}
+    arrays = {key.removeprefix("param_"): value for key, value in stored.items()}
+    check_finite(arrays, f"{path}: {likelihood.name}")
+    arrays = {key: jnp.asarray(value) for key, value in arrays.items()}
     kind = typing.get_type_hints(type(likelihood).fit).get("return")
     if not hasattr(kind, "_fields"):  # a dict of arrays
         return likelihood, arrays
@@ -68,13 +67,7 @@ def load_prior(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> C
     """The `ClassPrior` in a file (``.npz`` with ``angle_probs`` and/or ``position_probs``; a
     table left out is uniform), checked against ``classes``; ValueError saying what is wrong."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no prior file at {path}")
-    try:
-        with np.load(path) as arrays:
-            stored = {key: arrays[key] for key in arrays.files}
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{path} is not a prior file (.npz): {error}") from error
+    stored = _read_arrays(path, "prior")
     unknown = set(stored) - set(ClassPrior._fields)
     if unknown or not stored:
         raise ValueError(f"{path} must hold angle_probs and/or position_probs, got "
@@ -83,3 +76,14 @@ def load_prior(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> C
         return ClassPrior(**stored).check(classes)
     except ValueError as error:
         raise ValueError(f"{path}: {error}") from error
+
+
+def _read_arrays(path: Path, kind: str) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` file; FileNotFoundError or ValueError naming the ``kind``."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no {kind} file at {path}")
+    try:
+        with np.load(path) as arrays:
+            return {key: arrays[key] for key in arrays.files}
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{path} is not a {kind} file (.npz): {error}") from error

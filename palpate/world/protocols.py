@@ -7,7 +7,9 @@ loop and the experiments run unchanged on either.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+import numbers
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -49,21 +51,35 @@ class WorkspaceError(ValueError):
     """A move the platform refused; the platform has not moved."""
 
 
-class Workspace(NamedTuple):
-    """Travel limits of the x-y platform in mm (Yamaha XY: 650 mm x 300 mm)."""
+@dataclass(frozen=True)
+class Workspace:
+    """Travel limits of the x-y platform in mm (Yamaha XY: 650 mm x 300 mm); ValueError unless
+    each is a finite number and each axis's lower limit is below its upper."""
 
     x_min_mm: float = 0.0
     x_max_mm: float = 650.0
     y_min_mm: float = 0.0
     y_max_mm: float = 300.0
 
+    def __post_init__(self):
+        for axis in ("x", "y"):
+            low, high = getattr(self, f"{axis}_min_mm"), getattr(self, f"{axis}_max_mm")
+            if not all(isinstance(v, numbers.Real) and math.isfinite(v) for v in (low, high)):
+                raise ValueError(f"the {axis} limits must be finite numbers of mm, got "
+                                 f"[{low!r}, {high!r}]")  # fmt: skip
+            if not low < high:
+                raise ValueError(f"the {axis} limits are inverted or empty: [{low:g}, {high:g}]")
+
     def check(self, x_mm: float, y_mm: float) -> None:
-        """Raise `WorkspaceError` naming the coordinate if (x, y) is outside the limits."""
+        """Raise `WorkspaceError` naming the coordinate if (x, y) is not a pair of real numbers
+        within the limits (a string is refused, not parsed)."""
         for name, value, low, high in (
             ("x_mm", x_mm, self.x_min_mm, self.x_max_mm),
             ("y_mm", y_mm, self.y_min_mm, self.y_max_mm),
         ):
             try:
+                if isinstance(value, str | bytes):
+                    raise TypeError
                 value = float(value)
             except (TypeError, ValueError):
                 raise WorkspaceError(f"{name} must be a number of mm, got {value!r}") from None

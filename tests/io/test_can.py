@@ -86,7 +86,26 @@ def test_each_kind_of_bad_frame_is_counted():
     decoded = decode_frames(stream)
     np.testing.assert_array_equal(decoded.samples, np.concatenate([a, c]))
     assert decoded.dropped == {"orphan_tail": 1, "duplicate": 1, "missing_tail": 2,
-                               "out_of_order": 1, "bad_dlc": 1, "bad_header": 1}  # fmt: skip
+                               "out_of_order": 1, "bad_dlc": 1, "bad_header": 1,
+                               "bad_frame": 0}  # fmt: skip
+
+
+def test_a_head_pairs_only_with_a_tail_of_its_id_in_time_and_fd_frames_are_refused():
+    sample = np.arange(12, dtype=np.uint8)[None]
+    (h3, t3), (h4, t4) = (encode_samples(sample, message_class=c, start_s=0.0) for c in (3, 4))
+    across = decode_frames([h3, t4])  # one sample's head, another class's tail
+    assert len(across.samples) == 0 and across.dropped["orphan_tail"] == 1
+    stamped = can.Message(arbitration_id=h4.arbitration_id, data=h4.data, timestamp=float("nan"),
+                          is_extended_id=False)  # fmt: skip
+    later = can.Message(arbitration_id=t4.arbitration_id, data=t4.data, timestamp=100.0,
+                        is_extended_id=False)  # fmt: skip
+    nan = decode_frames([stamped, later])
+    assert len(nan.samples) == 0 and nan.dropped["bad_frame"] == 1
+    fd = [can.Message(arbitration_id=m.arbitration_id, data=m.data, timestamp=m.timestamp,
+                      is_extended_id=False, is_fd=True) for m in (h4, t4)]  # fmt: skip
+    refused = decode_frames(fd)
+    assert len(refused.samples) == 0 and refused.dropped["bad_frame"] == 2
+    np.testing.assert_array_equal(decode_frames([h3, t3]).samples, sample)
 
 
 def test_encoder_refuses_what_the_fingertip_cannot_send():
@@ -121,3 +140,18 @@ def test_a_simulated_fingertips_taps_cross_a_virtual_bus():
     decoded = decode_frames(received, SkinId(triangle=3))
     np.testing.assert_array_equal(decoded.samples, tap)
     assert sum(decoded.dropped.values()) == 0
+
+
+@pytest.mark.parametrize(
+    "fields, says",
+    [({"board": 16}, r"board must be in \[0, 15\], got 16"),
+     ({"board": -1}, r"board must be in \[0, 15\], got -1"),
+     ({"triangle": 16}, r"triangle must be in \[0, 15\]"),
+     ({"classes": (3, 8)}, r"message class must be in \[0, 7\], got 8"),
+     ({"board": 1.5}, "board must be an integer, got 1.5"),
+     ({"classes": ()}, "at least one message class")],
+)  # fmt: skip
+def test_a_skin_id_outside_its_fields_is_refused(fields, says):
+    with pytest.raises(ValueError, match=says):
+        SkinId(**fields)
+    assert SkinId(np.int64(15), 15, [0, 7]).arbitration_ids() == {0x0FF, 0x7FF}

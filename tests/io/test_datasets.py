@@ -1,3 +1,4 @@
+import h5py
 import numpy as np
 import pytest
 import xarray as xr
@@ -82,6 +83,24 @@ def test_load_missing_or_foreign_file(tmp_path):
         datasets.load(tmp_path / "text.nc")
 
 
+@pytest.mark.parametrize("storage", ["external", "virtual", "link"])
+def test_load_refuses_a_file_that_keeps_data_elsewhere(tmp_path, storage):
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(bytes(range(256)) * 5)
+    path = datasets.save(_session(), tmp_path / "taps.nc")
+    with h5py.File(path, "a") as file:
+        if storage == "external":
+            file.create_dataset("stolen", (1280,), "u1", external=[(str(secret), 0, 1280)])
+        elif storage == "virtual":
+            layout = h5py.VirtualLayout((3,), "f8")
+            layout[:] = h5py.VirtualSource(str(tmp_path / "other.h5"), "x", (3,))
+            file.create_virtual_dataset("stolen", layout)
+        else:
+            file["stolen"] = h5py.ExternalLink(str(tmp_path / "other.h5"), "/x")
+    with pytest.raises(DatasetError, match="keeps data outside itself .* stolen.*; refused"):
+        datasets.load(path)
+
+
 def test_save_refuses_an_invalid_dataset(tmp_path, small):
     with pytest.raises(DatasetError, match="dataset to save"):
         datasets.save(small.drop_vars("taxel"), tmp_path / "x.nc", SMALL)
@@ -118,6 +137,7 @@ def test_a_live_sessions_taps_load_as_a_session(tmp_path):
     loaded = datasets.load(path)
     xr.testing.assert_identical(loaded, _session())
     assert "tap=3, sample=100, taxel=12" in datasets.describe(loaded)
+    assert "counts: none (no taps)" in datasets.describe(_session().isel(tap=slice(0, 0)))
 
 
 @pytest.mark.parametrize(

@@ -10,6 +10,7 @@ from palpate.io import datasets
 from palpate.io.live import LivePerception, run_live
 from palpate.io.rig import simulated_rig
 from palpate.io.session import Session, read_session, replay
+from palpate.models import GaussianLikelihood
 from palpate.world.objects import Circle
 from palpate.world.protocols import Workspace
 
@@ -86,3 +87,25 @@ def test_the_live_loop_follows_the_circle_over_a_faulty_virtual_bus(perception, 
     taps = datasets.load(tmp_path / "session" / "taps.nc")
     np.testing.assert_array_equal(taps["taps"].values, recording.taps)
     np.testing.assert_allclose(taps["x_mm"].values[0], circle.point(0.0, 0.0)[0])
+
+
+class Blind(GaussianLikelihood):
+    """A likelihood that rules out every class (what NaN parameters amount to at a tap)."""
+
+    def log_likelihood(self, params, taps):
+        return jnp.full((*taps.shape[:-2], 1296), -jnp.inf)
+
+
+def test_nan_parameters_and_a_belief_gone_non_finite_send_no_move(fitted):
+    likelihood, params, environment = fitted
+    nan = params._replace(loc=params.loc * np.nan)
+    with pytest.raises(ValueError, match=r"gaussian-full parameters: \.loc holds NaN"):
+        LivePerception(likelihood, nan, strategy_named("active"), threshold=0.5)
+    perception = LivePerception(Blind(covariance="full"), params, strategy_named("active"),
+                                threshold=0.5)  # fmt: skip
+    platform = PosePlatform(environment, Circle(), Circle().point(0.0, 0.0))
+    moves = []
+    platform.move_to = lambda x, y: moves.append((x, y))
+    with pytest.raises(RuntimeError, match="decision 0: the belief or the next move is not finite"):
+        run_live(platform, perception, n_decisions=2)
+    assert moves == []

@@ -63,3 +63,22 @@ def test_every_move_is_either_sent_exactly_or_stops_the_axes(targets):
             assert sum(line.startswith("@MOVE") for line in axes.port.emulator.log) == moves
             break
     axes.close()
+
+
+@pytest.mark.parametrize(
+    "limits, says",
+    [({"x_max_mm": float("inf")}, "x limits must be finite"),
+     ({"y_min_mm": float("nan")}, "y limits must be finite"),
+     ({"x_min_mm": 400.0, "x_max_mm": 100.0}, r"x limits are inverted or empty: \[400, 100\]"),
+     ({"y_max_mm": "300"}, "y limits must be finite numbers")],
+)  # fmt: skip
+def test_a_workspace_that_bounds_nothing_is_refused(limits, says):
+    with pytest.raises(ValueError, match=says):
+        Workspace(**limits)
+
+
+def test_a_coordinate_that_is_not_a_number_stops_the_axes_and_sends_nothing():
+    axes = RcxAxes("rcxsim://")
+    with pytest.raises(WorkspaceError, match="x_mm must be a number of mm, got '100'"):
+        axes.move_to("100", 10.0)
+    assert axes.stopped and not any(line.startswith("@MOVE") for line in axes.port.emulator.log)

@@ -36,3 +36,12 @@ def test_what_is_not_results_is_refused(results, tmp_path):
     save_results(flat, tmp_path / "flat.nc")
     with pytest.raises(ValueError, match=r"taps not on \('strategy'"):
         load_results(tmp_path / "flat.nc")
+    save_results(results.isel(run=slice(0, 0)), tmp_path / "empty.nc")
+    with pytest.raises(ValueError, match="does not hold experiment results.*no runs"):
+        load_results(tmp_path / "empty.nc")
+    save_results(results.assign(taps=results.taps.astype(str)), tmp_path / "text.nc")
+    with pytest.raises(ValueError, match="taps holds <U.*, not numbers"):
+        load_results(tmp_path / "text.nc")
+    (tmp_path / "garbage.nc").write_text("not netCDF")
+    with pytest.raises(ValueError, match="garbage.nc is not a netCDF/HDF5 file"):
+        load_results(tmp_path / "garbage.nc")

@@ -69,6 +69,13 @@ def test_a_move_outside_the_workspace_or_too_long_stops_everything():
         rig.move_to(3.0, 14.0)
     assert rig.axes.stopped and rig.position() == (3.0, 4.0)
 
+    rig = _rig(max_move_mm=25.0)
+    rig.axes.position = lambda: (float("nan"), 0.0)  # a position the controller garbled
+    with pytest.raises(WorkspaceError, match="position .* is not known, so no move is bounded"):
+        rig.move_to(600.0, 290.0)
+    assert rig.axes.stopped
+    assert not any(line.startswith("@MOVE") for line in rig.axes.port.emulator.log)
+
 
 def test_an_ng_answer_or_a_sensor_timeout_stops_everything():
     rig = RigPlatform(RcxAxes("rcxsim://?ng=3"), NxtTapper(FakeMotor()), FakeSensor())
@@ -125,6 +132,19 @@ def test_the_simulated_rig_reads_back_the_taps_it_publishes():
     world.move_to(*circle.point(30.0, 2.0))
     direct.append(world.tap())
     np.testing.assert_array_equal(np.stack(taps), np.stack(direct))
+
+
+@pytest.mark.parametrize("fault_rate", [0.1, 0.4])
+def test_a_faulty_bus_still_fills_every_tap_window(fault_rate):
+    """The tapper sends rest samples enough to make up what its faults spoil (at 0.1 and more
+    the 20 it sent before were too few: every tap timed out)."""
+    circle = Circle()
+    with simulated_rig(jax.random.PRNGKey(5), start_mm=circle.point(30.0, 0.0), stimulus=circle,
+                       fault_rate=fault_rate) as rig:  # fmt: skip
+        taps = [rig.tap() for _ in range(3)]
+        spoilt, dropped = rig.tapper.spoilt, sum(rig.sensor.dropped.values())
+    assert all(tap.shape == (100, 12) for tap in taps)
+    assert spoilt > 3 * 240 * fault_rate * 0.8 and dropped >= spoilt
 
 
 def test_the_publishing_tapper_keeps_the_fingertips_clock_from_tap_to_tap():

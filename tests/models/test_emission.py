@@ -107,7 +107,7 @@ def test_bad_plug_ins_get_errors_naming_them(small_pair):
         with pytest.raises(ValueError, match=nan):
             NaNEmission().log_likelihood(params, tap.astype(dtype))
     with pytest.raises(ValueError, match="Emission parameters were fitted for 4 x 3"):
-        DiagonalGaussianEmission().check_classes(params, ClassSpace())
+        DiagonalGaussianEmission().check_params(params, ClassSpace())
     ragged = {"loc": params["loc"], "scale": params["scale"][:2]}
     with pytest.raises(ValueError, match="every parameter must lead with"):
         DiagonalGaussianEmission().class_grid(ragged)

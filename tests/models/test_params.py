@@ -60,3 +60,19 @@ def test_a_class_prior_round_trips_and_bad_ones_are_refused(tmp_path):
         np.savez(tmp_path / "bad.npz", **arrays)
         with pytest.raises(ValueError, match=message):
             load_prior(tmp_path / "bad.npz")
+
+
+def test_parameters_not_finite_real_numbers_are_neither_written_nor_read(tmp_path, default_pair):
+    likelihood = likelihood_named("histogram")
+    params = likelihood.fit(default_pair[0])
+    with pytest.raises(ValueError, match=r"histogram parameters: \.low holds NaN or infinite"):
+        save_params(tmp_path / "nan.npz", likelihood, params._replace(low=params.low * np.nan))
+    path = save_params(tmp_path / "h.npz", likelihood, params)
+    with np.load(path) as stored:
+        arrays = {key: stored[key] for key in stored.files}
+    bad = [("param_width", np.full(12, np.inf), "holds NaN or infinite"),
+           ("param_low", np.array(["a"] * 12), "holds <U1, not real numbers")]  # fmt: skip
+    for key, value, says in bad:
+        np.savez(tmp_path / "bad.npz", **{**arrays, key: value})
+        with pytest.raises(ValueError, match=f"bad.npz: histogram parameters: .* {says}"):
+            load_params(tmp_path / "bad.npz")
