@@ -87,7 +87,7 @@ def test_reproduce_writes_the_whole_report(default_pair, comparison, monkeypatch
     monkeypatch.setattr(bayes, "compare_strategies", compare)
     out = tmp_path / "report"
     args = ["reproduce", "--runs", "4", "--decisions", "5", "--thresholds", "0", "0.5", "0.99",
-            "--bayes-runs", "3", "--compare-likelihoods", "histogram", "gaussian-full", "--out",
+            "--bayes-runs", "3", "--compare-likelihoods", "histogram", "gaussian", "--out",
             str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
     assert asked == [("angle_error_deg", 3), ("position_error_mm", 3)]
@@ -123,7 +123,7 @@ def test_reproduce_writes_the_whole_report(default_pair, comparison, monkeypatch
     assert manifest["configuration"]["runs"] == 4 and manifest["seeds"]["experiment"] == 0
     assert {"experiment", "likelihoods", "report"} <= set(manifest["timings_s"])
     assert manifest["versions"]["numpyro"] and manifest["command"].startswith("palpate")
-    assert list(pd.read_csv(out / "likelihoods.csv").likelihood) == ["histogram", "gaussian-full"]
+    assert list(pd.read_csv(out / "likelihoods.csv").likelihood) == ["histogram", "gaussian"]
     assert "angle_error_deg" in capsys.readouterr().out
 
     # palpate report rebuilds it from the saved results, likelihood table included (here

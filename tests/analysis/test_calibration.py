@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from palpate.analysis import calibration
 from palpate.analysis.calibration import ANCHORS, FREE, anchor_table, objective
@@ -59,8 +60,9 @@ def test_calibrate_on_a_tiny_case_keeps_the_best_world_and_is_deterministic():
     for f, value in zip(FREE, found.parameters.calibrated, strict=True):
         assert f.low * (1 - 1e-9) <= value <= f.high * (1 + 1e-9)
     assert len(found.anchors) == len(ANCHORS)
-    again = calibration.calibrate(**tiny)  # common random numbers: the same search, exactly
-    assert again.values == found.values
+    # common random numbers: the best world measured again gives the same curves, exactly
+    again = calibration.measure(found.values, runs=2, decisions=2)
+    xr.testing.assert_identical(again, found.curves)
 
 
 def test_anchor_table_reads_each_anchor_at_its_threshold():

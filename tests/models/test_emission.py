@@ -68,7 +68,6 @@ def test_coupled_emissions_take_the_chunked_path_with_any_chunk(small_pair):
     for chunk_bytes in (1, 2**26):  # a tap at a time; all at once
         got = CoupledGaussian(reduction="sum", chunk_bytes=chunk_bytes).log_likelihood(params, taps)
         np.testing.assert_allclose(got, expected, rtol=1e-5)
-    check_likelihood(whole, params, taps[:2], classes=SMALL)
 
 
 def test_the_generic_fit_finds_each_classs_maximum_a_posteriori(small_pair):

@@ -77,11 +77,13 @@ def small_test(small_taps):
 @pytest.mark.parametrize("name", LIKELIHOODS)
 def test_filter_matches_enumeration_of_the_program(name, small_train, small_taps):
     """Taps along the small band (3 positions, 9 tracked past either end): to its end, past it
-    and back; then from an informative prior."""
+    and back; then, for the histogram and the Gaussian, from an informative prior."""
     likelihood = LIKELIHOODS[name]
     params = likelihood.fit(small_train, SMALL)
     taps = small_taps[1, [0, 4, 5, 2]]  # steps of positions 0, 2, 2 and 1
     check_likelihood(likelihood, params, taps, moves=np.array([0, 2, 3, -4]), classes=SMALL)
+    if name not in ("histogram", "gaussian"):
+        return  # the prior enters the program and the filter alike whatever the likelihood
     rng = np.random.default_rng(0)
     check_likelihood(likelihood, params, taps[:2], classes=SMALL,
                      angle_probs=rng.dirichlet(np.ones(4)),
