@@ -108,7 +108,7 @@ class EmissionLikelihood(TapLikelihood):
 
         svi = SVI(model, guide, Adam(schedule), Trace_ELBO())
         result = svi.run(jax.random.key(0), steps, progress_bar=False)
-        return {name: value for name, value in guide.median(result.params).items()}
+        return dict(guide.median(result.params))
 
     def class_grid(self, params) -> tuple[int, int]:
         """``(n_angles, n_positions)``: the leading dims every parameter array shares."""
@@ -124,7 +124,8 @@ class EmissionLikelihood(TapLikelihood):
         """``log P(z | c)`` of taps ``[..., 100, 12]`` under every class: ``[..., n_classes]``.
         ValueError naming the likelihood if its emission has the wrong shape or gives NaN."""
         taps = check_taps(taps)
-        table = self.count_table(params) if taps.dtype == np.uint8 else None
+        counts = getattr(taps, "dtype", None) == np.uint8  # the fingertip's 8-bit counts
+        table = self.count_table(params) if counts else None
         if table is not None:
             log_lik = _table_log_likelihood(table, taps, self.scale)
         else:

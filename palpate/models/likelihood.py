@@ -87,7 +87,7 @@ def check_finite(params, name: str) -> None:
         if isinstance(leaf, jax.core.Tracer):
             continue
         value = np.asarray(leaf)
-        where = jax.tree_util.keystr(path) or "the parameters"
+        where = jax.tree_util.keystr(path, simple=True, separator=".") or "the parameters"
         if not (np.issubdtype(value.dtype, np.number) and not np.iscomplexobj(value)):
             raise ValueError(f"{name} parameters: {where} holds {value.dtype}, not real numbers")
         if not np.isfinite(value).all():

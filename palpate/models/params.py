@@ -85,5 +85,5 @@ def _read_arrays(path: Path, kind: str) -> dict[str, np.ndarray]:
     try:
         with np.load(path) as arrays:
             return {key: arrays[key] for key in arrays.files}
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{path} is not a {kind} file (.npz): {error}") from error
+    except (OSError, ValueError, EOFError) as error:  # an empty file: EOFError
+        raise ValueError(f"{path} is not a {kind} file (.npz): {error or 'empty'}") from error

@@ -99,7 +99,7 @@ class Blind(GaussianLikelihood):
 def test_nan_parameters_and_a_belief_gone_non_finite_send_no_move(fitted):
     likelihood, params, environment = fitted
     nan = params._replace(loc=params.loc * np.nan)
-    with pytest.raises(ValueError, match=r"gaussian-full parameters: \.loc holds NaN"):
+    with pytest.raises(ValueError, match="gaussian-full parameters: loc holds NaN"):
         LivePerception(likelihood, nan, strategy_named("active"), threshold=0.5)
     perception = LivePerception(Blind(covariance="full"), params, strategy_named("active"),
                                 threshold=0.5)  # fmt: skip

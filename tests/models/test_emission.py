@@ -59,6 +59,16 @@ def test_the_derived_paths_match_enumeration_and_the_hand_written_gaussian(
         np.testing.assert_allclose(got, expected, rtol=2e-5, atol=2e-5)
 
 
+def test_one_tap_by_its_distinct_readings_equals_the_batchs_histogram(small_pair):
+    train, test = small_pair
+    likelihood = DiagonalGaussianEmission()
+    params = likelihood.fit(train, SMALL)
+    noise = np.random.default_rng(0).integers(0, 256, (100, 12), dtype=np.uint8)  # ~1200 distinct
+    for tap in (test[2, 3], noise):  # the few rows gathered alone, then all 1200
+        batch = likelihood.log_likelihood(params, np.stack([tap, tap]))
+        np.testing.assert_allclose(likelihood.log_likelihood(params, tap), batch[0], rtol=1e-5)
+
+
 def test_coupled_emissions_take_the_chunked_path_with_any_chunk(small_pair):
     train, test = small_pair
     taps = test[:, ::4].reshape(-1, 100, 12)[:5]

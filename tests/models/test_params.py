@@ -23,6 +23,9 @@ def test_what_is_not_a_parameter_file_is_refused(tmp_path):
     (tmp_path / "text.npz").write_text("hello")
     with pytest.raises(ValueError, match="not a parameter file"):
         load_params(tmp_path / "text.npz")
+    (tmp_path / "empty.npz").write_bytes(b"")
+    with pytest.raises(ValueError, match="empty.npz is not a parameter file"):
+        load_params(tmp_path / "empty.npz")
     np.savez(tmp_path / "anonymous.npz", param_loc=np.zeros(3))
     with pytest.raises(ValueError, match="names no likelihood"):
         load_params(tmp_path / "anonymous.npz")
@@ -65,7 +68,7 @@ def test_a_class_prior_round_trips_and_bad_ones_are_refused(tmp_path):
 def test_parameters_not_finite_real_numbers_are_neither_written_nor_read(tmp_path, default_pair):
     likelihood = likelihood_named("histogram")
     params = likelihood.fit(default_pair[0])
-    with pytest.raises(ValueError, match=r"histogram parameters: \.low holds NaN or infinite"):
+    with pytest.raises(ValueError, match="histogram parameters: low holds NaN or infinite"):
         save_params(tmp_path / "nan.npz", likelihood, params._replace(low=params.low * np.nan))
     path = save_params(tmp_path / "h.npz", likelihood, params)
     with np.load(path) as stored:
