@@ -5,7 +5,9 @@ Both receive the same simulated fingertip's frames over a virtual CAN bus and ti
 arrival of the tap's last frame (a listener's ``perf_counter``) to a decision:
 
 - palpate: `run_live` on `simulated_rig` (a `CanFingertip` decoding frame by frame as they
-  arrive; one jitted step of likelihood, filter and decision rule; the strategy's conclusion);
+  arrive; one jitted step of likelihood, filter and decision rule; the strategy's conclusion),
+  without and with the session's picture (`SessionPicture`, redrawn after each decision by a
+  process of its own);
 - straightforward: the frames of a tap buffered, then decoded at once (`decode_frames`), the
   likelihood of every class with SciPy (gaussian-full) or `filter_throughput.numpy_tap`
   (histogram), a NumPy Bayes update and angle marginal.
@@ -20,8 +22,10 @@ from __future__ import annotations
 
 import argparse
 import queue
+import tempfile
 import time
 import uuid
+from pathlib import Path
 
 import can
 import jax
@@ -34,6 +38,7 @@ from palpate.adaptation import strategy_named
 from palpate.io import datasets
 from palpate.io.can import decode_frames
 from palpate.io.live import LivePerception, run_live
+from palpate.io.picture import SessionPicture
 from palpate.io.rig import PublishingTapper, simulated_rig
 from palpate.models import ClassSpace, likelihood_named
 from palpate.world.objects import Circle
@@ -98,16 +103,28 @@ def main() -> None:
     perception = LivePerception(likelihood, params, strategy_named("weighted_prior", "bayes"),
                                 threshold=0.5)  # fmt: skip
     perception.warm_up()
-    with simulated_rig(jax.random.PRNGKey(0), start_mm=start, stimulus=circle) as rig:
-        decisions = run_live(rig, perception, n_decisions=args.decisions)
-    ours = np.array([d.latency_ms for d in decisions])
+
+    def latencies(picture=None):
+        with simulated_rig(jax.random.PRNGKey(0), start_mm=start, stimulus=circle) as rig:
+            decisions = run_live(rig, perception, n_decisions=args.decisions, picture=picture)
+        return np.array([d.latency_ms for d in decisions])
+
+    ours = latencies()
+    with tempfile.TemporaryDirectory() as directory:
+        with SessionPicture(Path(directory) / "path.png", circle) as picture:
+            drawn = latencies(picture)
+        assert picture.error is None, picture.error
     plain = straightforward(args.likelihood, params, min(args.decisions, 20), start)
 
     print(f"{'last frame -> decision, ms (' + args.likelihood + ')':<44}"
-          f"{'palpate':>10}{'plain':>10}{'ratio':>8}")  # fmt: skip
+          f"{'palpate':>10}{'+picture':>10}{'plain':>10}{'ratio':>8}")  # fmt: skip
     for label, stat in (("median", np.median), ("95th percentile", lambda x: np.percentile(x, 95))):
-        print(f"{label:<44}{stat(ours):>10.2f}{stat(plain):>10.2f}{stat(plain) / stat(ours):>8.1f}")
-    print(f"({len(ours)} decisions by palpate, {len(plain)} by the plain loop; aim: 5 ms median)")
+        print(f"{label:<44}{stat(ours):>10.2f}{stat(drawn):>10.2f}{stat(plain):>10.2f}"
+              f"{stat(plain) / stat(ours):>8.1f}")  # fmt: skip
+    print(
+        f"({len(ours)} decisions by palpate, without and with path.png redrawn after each; "
+        f"{len(plain)} by the plain loop; ratio: plain / palpate; aim: 5 ms median)"
+    )
 
 
 if __name__ == "__main__":

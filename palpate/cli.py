@@ -20,12 +20,56 @@ __all__ = ["main"]
 def _dataset_simulate(args) -> None:
     from palpate.io import datasets
 
+    if not 0 <= args.seed < 2**32:
+        raise ValueError(f"--seed must be in [0, 2**32), got {args.seed}")
     out = Path(args.out)
     for split in datasets.SPLITS:
         start = time.perf_counter()
         ds = datasets.simulate(split, args.seed)
         path = datasets.save(ds, out / f"{split}.nc")
         print(f"wrote {path} ({time.perf_counter() - start:.1f} s)")
+
+
+# the classes a collection records (the tests collect a smaller space)
+COLLECTED = None
+
+
+def _dataset_collect(args) -> None:
+    import shutil
+
+    from palpate.io import datasets
+    from palpate.io.collection import Journal, collect, collection_plan
+    from palpate.models.classes import ClassSpace
+    from palpate.world import Circle, Workspace
+
+    out = Path(args.out)
+    if out.exists() or out.is_symlink():
+        raise FileExistsError(f"{out} exists; choose another --out")
+    skin = _checked_rig(args)
+    if not args.radius > 0:
+        raise ValueError(f"--radius must be > 0, got {args.radius}")
+    stimulus, classes = Circle(*args.centre, args.radius), COLLECTED or ClassSpace()
+    plan = collection_plan(stimulus, classes).reshape(-1, 2)
+    for xy in plan:  # the whole plan, before a journal or a rig
+        Workspace().check(*xy)
+    rig = (f"simulated (seed {args.seed}, faults {args.faults:g})" if args.simulate else
+           f"rcx {args.rcx}, CAN {args.interface}:{args.channel}")  # fmt: skip
+    settings = {"stimulus": repr(stimulus), "classes": repr(classes), "rig": rig,
+                "skin": list(skin)}  # fmt: skip
+    journal = Journal(out.with_name(out.name + ".journal"), settings, resume=args.resume)
+    done = len(journal.taps)
+    if done:
+        print(f"resuming after {done} of {len(plan)} taps", flush=True)
+    args.start = [float(v) for v in plan[min(done, len(plan) - 1)]]
+    try:
+        with _sigterm_interrupts(), _rig(args, skin, stimulus=stimulus, first_tap=done) as rig_:
+            ds = collect(rig_, stimulus, classes, journal=journal, progress=not args.quiet,
+                         attrs={"platform": rig, "skin": repr(skin)})  # fmt: skip
+    finally:
+        journal.close()
+    datasets.save(ds, out, classes)
+    shutil.rmtree(journal.directory)
+    print(f"wrote {out} ({len(plan)} taps)")
 
 
 def _dataset_info(args) -> None:
@@ -109,6 +153,11 @@ def _report(args) -> None:
     from palpate.io.results import load_results
     from palpate.world import object_named
 
+    if Path(args.results).is_dir():  # a sweep's directory
+        from palpate.sweeps import load_sweep, write_sweep_report
+
+        print(f"wrote {write_sweep_report(load_sweep(Path(args.results) / 'sweep.nc'), args.out)}")
+        return
     results = load_results(args.results)
     name = results.attrs.get("object")
     table = Path(args.results).with_name("likelihoods.csv")
@@ -175,33 +224,50 @@ def _print_decision(decision, truth=None) -> None:
 
 @contextlib.contextmanager
 def _sigterm_interrupts():
-    """SIGTERM raises KeyboardInterrupt meanwhile, so a kill stops the rig as Ctrl-C does."""
+    """SIGTERM raises KeyboardInterrupt meanwhile, so a kill stops the rig as Ctrl-C does. Python
+    drops an exception raised where it cannot propagate (in a finaliser the collector runs, say):
+    the context's value, called between steps, raises it again."""
+    caught = []
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+        caught.append(f"signal {signal.Signals(signum).name}")
+        raise KeyboardInterrupt(caught[0])
+
+    def check():
+        if caught:
+            raise KeyboardInterrupt(caught[0])
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        yield
+        yield check
     finally:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _live(args) -> None:
+def _checked_rig(args):
+    """The skin id of the rig arguments (`_add_rig_arguments`), once they are all valid."""
     from palpate.io.can import SkinId
-    from palpate.io.live import run_live
     from palpate.io.rig import MAX_FAULT_RATE
-    from palpate.io.session import Session
-    from palpate.world.protocols import Workspace
 
     if not args.simulate and not (args.interface and args.channel and args.rcx):
         raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
     skin = SkinId(args.board, args.triangle)
-    if args.decisions < 1 or not 0 <= args.faults <= MAX_FAULT_RATE or not 0 <= args.seed < 2**32:
-        raise ValueError(
-            f"--decisions must be >= 1, --faults in [0, {MAX_FAULT_RATE}] and --seed in "
-            f"[0, 2**32), got {args.decisions}, {args.faults} and {args.seed}"
-        )
+    if not 0 <= args.faults <= MAX_FAULT_RATE or not 0 <= args.seed < 2**32:
+        raise ValueError(f"--faults must be in [0, {MAX_FAULT_RATE}] and --seed in [0, 2**32), "
+                         f"got {args.faults} and {args.seed}")  # fmt: skip
+    return skin
+
+
+def _live(args) -> None:
+    from palpate.io.live import run_live
+    from palpate.io.picture import SessionPicture
+    from palpate.io.session import PICTURE, Session
+    from palpate.world import object_named
+    from palpate.world.protocols import Workspace
+
+    skin = _checked_rig(args)
+    if args.decisions < 1:
+        raise ValueError(f"--decisions must be >= 1, got {args.decisions}")
     if args.start:
         Workspace().check(*args.start)  # before a session directory is made
     config = {name: getattr(args, name) for name in ("likelihood", "params", "strategy",
@@ -214,17 +280,20 @@ def _live(args) -> None:
     print(f"recording the session in {directory}", flush=True)
     try:
         with contextlib.ExitStack() as stack:
-            stack.enter_context(_sigterm_interrupts())
-            rig = stack.enter_context(_rig(args, skin, session.frames))
+            interrupted = stack.enter_context(_sigterm_interrupts())
+            picture = None if args.no_picture else stack.enter_context(
+                SessionPicture(directory / PICTURE, object_named(args.object)))  # fmt: skip
+            rig = stack.enter_context(_rig(args, skin, listeners=[session.frames]))
 
             def show(decision):
+                interrupted()
                 stimulus = getattr(rig.axes, "stimulus", None)  # known on the simulated rig
                 truth = stimulus and float(stimulus.edge_pose(decision.x_mm, decision.y_mm)[0])
                 _print_decision(decision, truth)
 
             try:
                 run_live(rig, perception, n_decisions=args.decisions, session=session,
-                         on_decision=show)  # fmt: skip
+                         on_decision=show, picture=picture)  # fmt: skip
             except BaseException:
                 rig.emergency_stop()  # whatever failed: inference, the disk, an interrupt
                 raise
@@ -233,35 +302,40 @@ def _live(args) -> None:
         session.close(error)
         raise
     session.close()
+    if picture is not None and picture.error is not None:
+        print(f"palpate: warning: {PICTURE} was not drawn: {picture.error}", file=sys.stderr)
     print(f"frames dropped: {dropped or 'none'}; wrote {directory}")
 
 
 @contextlib.contextmanager
-def _rig(args, skin, frames):
-    """The rig ``palpate live`` runs on, ``frames`` listening to its CAN bus: the simulated one
-    (``--simulate``) or the real one, at ``--start`` if given."""
+def _rig(args, skin, *, listeners=(), stimulus=None, first_tap: int = 0):
+    """The rig of the rig arguments, ``listeners`` on its CAN bus: the simulated one
+    (``--simulate``: ``stimulus``, else ``--object``, on the table; ``first_tap`` taps taken
+    before) or the real one, at ``--start`` if given."""
     import jax
 
     from palpate.io.rig import real_rig, simulated_rig
     from palpate.world import object_named
 
     if args.simulate:
-        contour = object_named(args.object)
+        contour = object_named(args.object) if stimulus is None else stimulus
         start = args.start or [float(v) for v in contour.boundary(0.0)]
         with simulated_rig(jax.random.PRNGKey(args.seed), start_mm=start, stimulus=contour,
                            fault_rate=args.faults, seed=args.seed, skin=skin,
-                           listeners=[frames]) as rig:  # fmt: skip
+                           listeners=listeners, first_tap=first_tap) as rig:  # fmt: skip
             yield rig
         return
     with real_rig(args.rcx, args.interface, args.channel, skin=skin, nxt_port=args.nxt_port,
-                  speed=args.speed, listeners=[frames]) as rig:  # fmt: skip
+                  speed=args.speed, listeners=listeners) as rig:  # fmt: skip
         if args.start:
             rig.axes.move_to(*args.start)  # a positioning move, not bound by max_move_mm
         yield rig
 
 
 def _replay(args) -> None:
-    from palpate.io.session import read_session, replay
+    from palpate.io.picture import SessionPicture
+    from palpate.io.session import KEPT, kept_file, read_session, replay
+    from palpate.world import object_named
 
     recording = read_session(args.session)
     for problem in recording.problems:
@@ -270,13 +344,43 @@ def _replay(args) -> None:
     chosen = ("likelihood", "params", "strategy", "forward", "confidence", "prior", "threshold")
     if args.likelihood not in (None, config["likelihood"]) and args.params is None:
         config["params"] = None  # the recorded parameters are another likelihood's
+    for key in KEPT:
+        if getattr(args, key) is None:
+            config[key] = kept_file(args.session, config, key)
     config.update({name: getattr(args, name) for name in chosen if getattr(args, name) is not None})
     print(f"{len(recording.taps)} taps, {len(recording.decisions)} decisions recorded; the "
           f"session {recording.status or 'was cut short (no end recorded)'}")  # fmt: skip
-    decisions, left = replay(recording, _perception(config), on_decision=_print_decision)
+    picture_path = Path(args.picture or Path(args.session) / "replay.png")
+    with SessionPicture(picture_path, object_named(config.get("object", "circle"))) as picture:
+        decisions, left = replay(recording, _perception(config), on_decision=_print_decision,
+                                 picture=picture)  # fmt: skip
+    if picture.error is not None:
+        raise RuntimeError(f"{picture_path} was not drawn: {picture.error}")
     same = sum(d.angle_deg == r["angle_deg"] and d.taps == r["taps"]
                for d, r in zip(decisions, recording.decisions, strict=False))  # fmt: skip
-    print(f"{len(decisions)} decisions replayed, {same} as recorded; {left} taps left over")
+    print(f"{len(decisions)} decisions replayed, {same} as recorded; {left} taps left over; "
+          f"drew {picture_path}")  # fmt: skip
+
+
+def _sweep(args) -> None:
+    from palpate.sweeps import read_spec, sweep
+
+    spec = read_spec(args.spec)
+    if args.workers is not None and (args.workers < 1 or args.scheduler):
+        raise ValueError(f"--workers must be >= 1 and is for the local cluster, got {args.workers}")
+    client = None
+    if args.scheduler:
+        from distributed import Client
+
+        client = Client(args.scheduler)
+    try:
+        combined = sweep(spec, args.out, client=client, workers=args.workers,
+                         progress=not args.quiet)  # fmt: skip
+    finally:
+        if client is not None:
+            client.close()
+    shape = ", ".join(f"{name}={n}" for name, n in combined.sizes.items())
+    print(f"wrote {Path(args.out) / 'sweep.nc'} ({shape})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -284,8 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="palpate", description="Active and adaptive Bayesian tactile perception."
     )
     commands = parser.add_subparsers(dest="command", required=True)
-    for add in (_reproduce_parser, _calibrate_parser, _report_parser, _live_parser,
-                _replay_parser, _dataset_parser, _likelihood_parser):  # fmt: skip
+    for add in (_reproduce_parser, _calibrate_parser, _report_parser, _sweep_parser,
+                _live_parser, _replay_parser, _dataset_parser, _likelihood_parser):  # fmt: skip
         add(commands)
     return parser
 
@@ -346,17 +450,57 @@ def _calibrate_parser(commands) -> None:
 
 def _report_parser(commands) -> None:
     p = commands.add_parser("report", help="rebuild a report from saved results")
-    p.add_argument("results", help="a results.nc written by palpate reproduce")
+    p.add_argument("results", help="a results.nc written by palpate reproduce, or a sweep's "
+                   "directory (palpate sweep --out DIR)")  # fmt: skip
     p.add_argument("--out", required=True, help="report directory")
     _add_bayes_argument(p)
     p.set_defaults(run=_report)
+
+
+def _sweep_parser(commands) -> None:
+    p = commands.add_parser("sweep", help="cells of settings crossed by SPEC.toml, on Dask")
+    p.add_argument("spec", help="SPEC.toml: [sweep] fixed settings, [axes] lists to cross")
+    p.add_argument("--out", required=True, help="directory of cells/, spec.json and sweep.nc")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a Dask scheduler (tcp://host:8786); default: a local cluster")  # fmt: skip
+    p.add_argument("--workers", type=int,
+                   help="the local cluster's worker processes (default: one a core)")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_sweep)
 
 
 def _live_parser(commands) -> None:
     p = commands.add_parser(
         "live", help="online perception and contour following on the rig (or --simulate)"
     )
-    rig = p.add_argument_group("rig")
+    _add_rig_arguments(p)
+    _add_perception_arguments(p, defaults=True)
+    p.add_argument("--decisions", type=int, default=36, help="decisions to take (36)")
+    p.add_argument("--max-taps", type=int, default=50, help="cap on taps per decision (50)")
+    p.add_argument("--session", metavar="DIR", help="where to record (sessions/<time>)")
+    p.add_argument("--no-picture", action="store_true",
+                   help="keep no path.png (the path and belief after each decision)")  # fmt: skip
+    p.add_argument(
+        "--object",
+        default="circle",
+        choices=sorted(OBJECTS),
+        help="the object on the table: simulated, and its perimeter sets the step "
+        "along the contour (circle)",
+    )
+    p.add_argument(
+        "--start",
+        type=float,
+        nargs=2,
+        metavar=("X_MM", "Y_MM"),
+        help="where to start (default: where the rig stands; simulated: the "
+        "object's edge at polar angle 0)",
+    )
+    p.set_defaults(run=_live)
+
+
+def _add_rig_arguments(parser) -> None:
+    """The rig: ``--simulate``, or the real one's buses and ids."""
+    rig = parser.add_argument_group("rig")
     rig.add_argument(
         "--simulate",
         action="store_true",
@@ -378,32 +522,14 @@ def _live_parser(commands) -> None:
         metavar="RATE",
         help="--simulate: fraction of frames spoilt on purpose (0)",
     )
-    _add_perception_arguments(p, defaults=True)
-    p.add_argument("--decisions", type=int, default=36, help="decisions to take (36)")
-    p.add_argument("--max-taps", type=int, default=50, help="cap on taps per decision (50)")
-    p.add_argument("--session", metavar="DIR", help="where to record (sessions/<time>)")
-    p.add_argument("--seed", type=int, default=0, help="--simulate: seed of the taps (0)")
-    p.add_argument(
-        "--object",
-        default="circle",
-        choices=sorted(OBJECTS),
-        help="the object on the table: simulated, and its perimeter sets the step "
-        "along the contour (circle)",
-    )
-    p.add_argument(
-        "--start",
-        type=float,
-        nargs=2,
-        metavar=("X_MM", "Y_MM"),
-        help="where to start (default: where the rig stands; simulated: the "
-        "object's edge at polar angle 0)",
-    )
-    p.set_defaults(run=_live)
+    rig.add_argument("--seed", type=int, default=0, help="--simulate: seed of the taps (0)")
 
 
 def _replay_parser(commands) -> None:
     p = commands.add_parser("replay", help="rerun online inference on a recorded session")
     p.add_argument("session", help="a session directory written by palpate live")
+    p.add_argument("--picture", metavar="PNG",
+                   help="the replayed path and belief (default SESSION/replay.png)")  # fmt: skip
     _add_perception_arguments(p, defaults=False)
     p.set_defaults(run=_replay)
 
@@ -415,6 +541,18 @@ def _dataset_parser(commands) -> None:
     p.add_argument("--out", required=True, help="directory to write train.nc and test.nc")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     p.set_defaults(run=_dataset_simulate)
+    p = actions.add_parser("collect", help="collect a dataset on the rig (section 3.3), "
+                           "resumable; or --simulate")  # fmt: skip
+    p.add_argument("--out", required=True, help="dataset file to write (.nc)")
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the collection a kill stopped (OUT.journal)")  # fmt: skip
+    p.add_argument("--centre", type=float, nargs=2, default=[325.0, 150.0],
+                   metavar=("X_MM", "Y_MM"),
+                   help="the circle's centre on the table (325 150)")  # fmt: skip
+    p.add_argument("--radius", type=float, default=40.0, help="the circle's radius, mm (40)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_rig_arguments(p)
+    p.set_defaults(run=_dataset_collect, object="circle", start=None)
     p = actions.add_parser("info", help="summarise a dataset file")
     p.add_argument("path")
     p.set_defaults(run=_dataset_info)

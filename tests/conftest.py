@@ -10,6 +10,16 @@ from palpate.cli import main
 settings.register_profile("palpate", deadline=None)
 settings.load_profile("palpate")
 
+# session fixtures too costly to build on every xdist worker: their tests share one worker
+SHARED = ("comparison",)
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        for name in SHARED:
+            if name in item.fixturenames:
+                item.add_marker(pytest.mark.xdist_group(name))
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _private_cache(tmp_path_factory):

@@ -1,3 +1,4 @@
+import argparse
 import importlib.util
 import json
 import re
@@ -9,7 +10,7 @@ import xarray as xr
 
 from palpate.analysis import bayes, calibration
 from palpate.analysis.calibration import CALIBRATION_THRESHOLDS
-from palpate.cli import main
+from palpate.cli import build_parser, main
 from palpate.io import datasets
 from palpate.io.session import read_session
 from tests.analysis.synthetic import calibration_curves
@@ -212,10 +213,14 @@ def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
     lines = [line for line in out.splitlines() if line.startswith("decision")]
     assert len(lines) == 4 and all(", true " in line and line.endswith(" ms") for line in lines)
     assert re.search(r"frames dropped: \{'bad_dlc': \d+", out)
+    params.rename(tmp_path / "moved.npz")  # the session replays from its own copy
+    assert (session / "path.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["replay", str(session)]) == 0
     assert "4 decisions replayed, 4 as recorded; 0 taps left over" in capsys.readouterr().out
+    assert (session / "replay.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["replay", str(session), "--likelihood", "gaussian-full"]) == 0  # refitted
     assert re.search(r"\d+ decisions replayed", capsys.readouterr().out)
+    params = tmp_path / "moved.npz"
     assert main(["live", "--simulate", "--likelihood", "gaussian", "--params", str(params),
                  "--session", str(tmp_path / "other")]) == 2  # fmt: skip
     assert "holds histogram parameters, not gaussian" in capsys.readouterr().err
@@ -225,7 +230,7 @@ def test_live_simulate_then_replay(default_pair, tmp_path, capsys):
         assert main(["live", "--simulate", "--board", board, "--session", str(tmp_path / "b")]) == 2
         assert "board must be in [0, 15]" in capsys.readouterr().err
     for bad, says in [(["--decisions", "0"], "--decisions must be >= 1"),
-                      (["--faults", "0.6"], "--faults in [0, 0.5]"),
+                      (["--faults", "0.6"], "--faults must be in [0, 0.5]"),
                       (["--start", "700", "10"], "x_mm=700 is outside the workspace")]:  # fmt: skip
         assert main(["live", "--simulate", "--session", str(tmp_path / "b"), *bad]) == 2
         assert says in capsys.readouterr().err
@@ -271,3 +276,75 @@ def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
         "without session_placement_sd_mm", "one session"]  # fmt: skip
     assert main(["calibrate", "--runs", "1", "--out", str(tmp_path / "no")]) == 2
     assert "runs >= 2" in capsys.readouterr().err and not (tmp_path / "no").exists()
+
+
+def bad_inputs(tmp_path):
+    """Command lines a careless or hostile user might type, each with what its one line of
+    refusal says: files that are empty, not netCDF or not there, sessions recorded wrong,
+    settings out of range."""
+    empty, text, missing = tmp_path / "empty.npz", tmp_path / "text.nc", str(tmp_path / "none")
+    empty.touch()
+    text.write_text("not netCDF")
+    session = tmp_path / "bad-session"
+    session.mkdir()
+    start = {"event": "start", "likelihood": "histogram", "threshold": "high"}
+    (session / "session.jsonl").write_text(json.dumps(start) + "\n")
+    not_sweep = tmp_path / "not-a-sweep"
+    not_sweep.mkdir()
+    xr.Dataset({"x": ("a", [1.0])}).to_netcdf(not_sweep / "sweep.nc", engine="h5netcdf")
+    out = str(tmp_path / "out")
+    return [
+        (["reproduce", "--strategies", ",", "--out", out], "strategies must be named"),
+        (["reproduce", "--strategies", "active,active", "--out", out], "once each"),
+        (["reproduce", "--thresholds", "0.5", "0.5", "--out", out], "must differ"),
+        (["reproduce", "--seed", "99999999999999999999999", "--out", out], "seed must be in"),
+        (["reproduce", "--likelihood", "nope", "--out", out], "unknown likelihood 'nope'"),
+        (["reproduce", "--prior", str(empty), "--out", out], "empty"),
+        (["reproduce", "--prior", str(text), "--out", out], "text.nc"),
+        (["calibrate", "--runs", "1", "--out", out], "runs >= 2"),
+        (["sweep", str(text), "--out", out], "cannot read the sweep SPEC"),
+        (["report", str(tmp_path), "--out", out], "no sweep at"),
+        (["report", str(not_sweep), "--out", out], "is not a sweep's dataset"),
+        (["report", str(text), "--out", out], "text.nc"),
+        (["report", missing, "--out", out], "none"),
+        (["live", "--simulate", "--decisions", "0", "--session", out], "--decisions"),
+        (["live", "--simulate", "--board", "16", "--session", out], "board must be in"),
+        (["live", "--interface", "virtual", "--session", out], "--interface, --channel"),
+        (["live", "--simulate", "--params", str(empty), "--session", out], "empty"),
+        (["replay", missing], "no session.jsonl"),
+        (["replay", str(session)], "threshold"),
+        (["dataset", "simulate", "--seed", "-1", "--out", out], "--seed must be in"),
+        (["dataset", "info", str(text)], "not a netCDF"),
+        (["dataset", "plot", missing, "--out", out + ".png"], "no dataset"),
+        (["dataset", "collect", "--out", out], "--interface, --channel"),
+        (["dataset", "collect", "--simulate", "--radius", "0", "--out", out], "--radius"),
+        (["dataset", "collect", "--simulate", "--centre", "10", "10", "--out", out],
+         "outside the workspace"),
+        (["dataset", "collect", "--simulate", "--resume", "--out", out], "no collection"),
+        (["dataset", "collect", "--simulate", "--out", str(text)], "exists"),
+        (["likelihood", "fit", "--train", str(text), "--out", out], "not a netCDF"),
+        (["likelihood", "fit", "--likelihood", "nope", "--out", out], "unknown likelihood"),
+        (["likelihood", "compare", "--likelihoods", "nope", "--out", out], "unknown likelihood"),
+    ]  # fmt: skip
+
+
+def commands(parser, prefix=()) -> set:
+    """Every command line's leading words (``("dataset", "plot")``, ...) ``parser`` takes."""
+    sub = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not sub:
+        return {prefix}
+    return set().union(*(commands(p, (*prefix, name)) for name, p in sub[0].choices.items()))
+
+
+def test_every_command_refuses_bad_input_in_one_line(tmp_path, capsys):
+    table = bad_inputs(tmp_path)
+    every = commands(build_parser())
+    assert {next(c for c in every if tuple(argv[: len(c)]) == c) for argv, _ in table} == every
+    wrong = []
+    for argv, says in table:
+        code, error = main(argv), capsys.readouterr().err.strip()
+        one_line = error.startswith("palpate: error: ") and "\n" not in error
+        if code != 2 or not one_line or says not in error:
+            wrong.append((argv[:3], code, says, error[-300:]))
+    assert not wrong, "\n".join(map(str, wrong))
+    assert not (tmp_path / "out").exists()  # refused before any work

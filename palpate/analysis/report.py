@@ -28,7 +28,7 @@ from palpate.analysis.figures import (
 from palpate.analysis.paper import lost_summary, next_to_paper
 from palpate.analysis.tradeoff import excess_error, taps_to_reach
 
-__all__ = ["BAYES_RUNS", "check_bayes_runs", "markdown_table", "write_report"]
+__all__ = ["BAYES_RUNS", "ReportWriter", "check_bayes_runs", "markdown_table", "write_report"]
 
 PACKAGES = ("palpate", "jax", "numpyro", "funsor", "arviz", "statsmodels", "scipy", "xarray",
             "numpy", "pandas", "matplotlib")  # fmt: skip
@@ -82,7 +82,7 @@ def markdown_table(frame: pd.DataFrame, index: bool = True) -> str:
     return "\n".join(lines)
 
 
-class _Writer:
+class ReportWriter:
     """Collects the report's files and the index's sections."""
 
     def __init__(self, out: Path):
@@ -127,7 +127,7 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    w = _Writer(out)
+    w = ReportWriter(out)
     names = [str(s) for s in results.strategy.values]
     w.text("## Figures\n")
     w.figure("fig5_errors.png", "Figure 5: errors against threshold and reaction time",
@@ -204,7 +204,7 @@ def _seed(key):
     return 0 if key is None else [int(x) for x in jax.random.key_data(key).ravel()]
 
 
-def _paper_tables(w: _Writer, results: xr.Dataset) -> None:
+def _paper_tables(w: ReportWriter, results: xr.Dataset) -> None:
     runs = min(statistics.PAPER_RUNS_PER_THRESHOLD, results.sizes["run"])
     frame = statistics.paper_observations(results, runs)
     per = len(frame) // frame.strategy.nunique()
@@ -222,7 +222,7 @@ def _paper_tables(w: _Writer, results: xr.Dataset) -> None:
                 rows.drop(columns="pair"), index=False)  # fmt: skip
 
 
-def _paired(w: _Writer, results: xr.Dataset) -> None:
+def _paired(w: ReportWriter, results: xr.Dataset) -> None:
     names = [str(s) for s in results.strategy.values]
     w.text("## Comparisons paired by run\n\nRun *i* uses the same key for every strategy and "
            "threshold (`run_key`): the same start and the same noise. So each threshold's "
@@ -243,7 +243,7 @@ def _paired(w: _Writer, results: xr.Dataset) -> None:
             pd.concat(rows).set_index(["value", "effect"]))  # fmt: skip
 
 
-def _bayesian(w: _Writer, results: xr.Dataset, key, progress: bool, bayes_runs) -> None:
+def _bayesian(w: ReportWriter, results: xr.Dataset, key, progress: bool, bayes_runs) -> None:
     runs = results.sizes["run"] if bayes_runs is None else min(bayes_runs, results.sizes["run"])
     subset = results.isel(run=slice(runs))
     w.text("## Bayesian comparison\n\nA model of run means per threshold "

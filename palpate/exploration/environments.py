@@ -8,11 +8,13 @@ tap, but an environment with a finite set of taps precomputes their likelihoods 
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Protocol
 
 import jax
 import jax.numpy as jnp
 import xarray as xr
+from jax.tree_util import Partial
 
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS, validate
@@ -46,10 +48,11 @@ class _TapObserver:
     """What environments share: the default observer and the clamping to the band."""
 
     def observer(self, likelihood, params):
-        def observe(key, angle_deg, offset_mm):
-            return likelihood.log_likelihood(params, self.tap(key, angle_deg, offset_mm))
+        # a Partial, its arrays leaves: a jitted experiment takes them as arguments, not constants
+        return Partial(partial(self._observe_tap, likelihood), params)
 
-        return observe
+    def _observe_tap(self, likelihood, params, key, angle_deg, offset_mm):
+        return likelihood.log_likelihood(params, self.tap(key, angle_deg, offset_mm))
 
     def clamp(self, offset_mm):
         """Displacement from the start of the band, clamped to the band's recorded range."""
@@ -111,10 +114,9 @@ class DatasetEnvironment(_TapObserver):
         return table.reshape(*self.taps.shape[:2], -1)
 
     def observer(self, likelihood, params):
-        """Looks up the drawn tap's log-likelihood in a table computed once."""
-        table = self.log_likelihood_table(likelihood, params)
+        """Looks up the drawn tap's log-likelihood in a table computed once (an argument of the
+        jitted experiment, not a constant XLA would fold: 34 MB for the default dataset)."""
+        return Partial(self._look_up, self.log_likelihood_table(likelihood, params))
 
-        def observe(key, angle_deg, offset_mm):
-            return table[self._index(key, angle_deg, offset_mm)]
-
-        return observe
+    def _look_up(self, table, key, angle_deg, offset_mm):
+        return table[self._index(key, angle_deg, offset_mm)]

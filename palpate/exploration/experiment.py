@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 
 import jax
 import numpy as np
@@ -106,19 +107,21 @@ def run_experiment(
     with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
               disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
         for s, strategy in enumerate(strategies):
-            runs = jax.jit(lambda keys, thresholds, n_runs, strategy=strategy: contour_runs(
-                keys, thresholds, observe=observe, strategy=strategy, contour=contour,
-                classes=classes, n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm,
-                u_fix=u_fix, start_spread_mm=start_spread_mm, n_lanes=n_lanes, n_runs=n_runs,
+            # the observer is an argument: its arrays (a dataset's table of log-likelihoods)
+            # would be constants XLA folds, compiled anew for every likelihood's parameters
+            runs = jax.jit(partial(
+                contour_runs, strategy=strategy, contour=contour, classes=classes,
+                n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
+                start_spread_mm=start_spread_mm, n_lanes=n_lanes,
             ))  # fmt: skip
             # compiled here, once: threads calling a jitted function first would each compile it
             runs = runs.lower(keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32),
-                              np.int32(per_call)).compile()  # fmt: skip
+                              observe=observe, n_runs=np.int32(per_call)).compile()  # fmt: skip
 
             def call(share, runs=runs):
                 padded = np.resize(share, (per_call, 2))  # one shape for every call
                 out = runs(keys[padded[:, 1]], thresholds[padded[:, 0]].astype(np.float32),
-                           np.int32(len(share)))  # fmt: skip
+                           observe=observe, n_runs=np.int32(len(share)))  # fmt: skip
                 bar.update(len(share))
                 return share, jax.tree.map(lambda x: np.asarray(x)[: len(share)], out)
 

@@ -71,6 +71,10 @@ class SkinId(_SkinFields):
             raise ValueError("the skin needs at least one message class")
         return super().__new__(cls, int(board), int(triangle), tuple(int(c) for c in classes))
 
+    @classmethod
+    def _make(cls, iterable) -> SkinId:  # what _replace builds with: checked as well
+        return cls(*iterable)
+
     def arbitration_ids(self) -> set[int]:
         return {(c << 8) | (self.board << 4) | self.triangle for c in self.classes}
 

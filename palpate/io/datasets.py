@@ -25,9 +25,11 @@ from palpate.world.objects import Circle
 __all__ = [
     "SPLITS",
     "DatasetError",
+    "cached_path",
     "default",
     "describe",
     "load",
+    "read_netcdf",
     "refuse_foreign_storage",
     "save",
     "session",
@@ -45,8 +47,12 @@ def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpa
     path = Path(path)
     validate(ds, classes, source=f"dataset to save at {path}", kind=kind_of(ds))
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    ds.to_netcdf(tmp, engine="h5netcdf", encoding={"taps": {"zlib": True, "complevel": 4}})
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.part")  # two writers never share one
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf", encoding={"taps": {"zlib": True, "complevel": 4}})
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(path)  # atomic: a crash never leaves a half-written dataset under its name
     return path
 
@@ -54,16 +60,23 @@ def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpa
 def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Dataset:
     """Read and validate a dataset (a collection, or a live session's taps);
     `DatasetError` says exactly what is wrong."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no dataset at {path}")
-    try:
-        refuse_foreign_storage(path)
-        ds = xr.load_dataset(path, engine="h5netcdf")
-    except OSError as error:
-        raise DatasetError(f"{path} is not a netCDF/HDF5 file: {error}") from error
+    ds = read_netcdf(path, "no dataset at {path}")
     validate(ds, classes, source=str(path), kind=kind_of(ds))
     return ds
+
+
+def read_netcdf(path: str | os.PathLike, missing: str) -> xr.Dataset:
+    """The netCDF file at ``path``, read whole: FileNotFoundError (``missing``, formatted with
+    the path) where there is none, `DatasetError` where it is no netCDF/HDF5 file or keeps data
+    outside itself (`refuse_foreign_storage`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(missing.format(path=path))
+    try:
+        refuse_foreign_storage(path)
+        return xr.load_dataset(path, engine="h5netcdf")
+    except OSError as error:
+        raise DatasetError(f"{path} is not a netCDF/HDF5 file: {error}") from error
 
 
 def refuse_foreign_storage(path: Path) -> None:
@@ -140,19 +153,25 @@ def cache_dir() -> Path:
     return Path(os.environ.get("PALPATE_CACHE_DIR") or platformdirs.user_cache_dir("palpate"))
 
 
-def default(split: str, seed: int = 0) -> xr.Dataset:
-    """The built-in simulated dataset ``split`` ("train" or "test"), built once and cached.
+def cached_path(split: str, seed: int = 0, params: FingertipParams = FingertipParams()) -> Path:
+    """Where `default` caches ``split``: a name carrying a fingerprint of all that shapes it."""
+    _split_key(seed, split)  # validates the split before any work
+    spec = repr((SIMULATOR_VERSION, params, Circle(), ClassSpace()))
+    fingerprint = hashlib.sha256(spec.encode()).hexdigest()[:12]
+    return cache_dir() / f"{split}-seed{seed}-{fingerprint}.nc"
+
+
+def default(split: str, seed: int = 0, params: FingertipParams = FingertipParams()) -> xr.Dataset:
+    """The built-in simulated dataset ``split`` ("train" or "test"), built once and cached; with
+    ``params``, the same collection by a fingertip of those parameters (a sweep's cells).
 
     The cache file's name carries a fingerprint of everything that shapes the data, so a change
     of the simulator or its defaults rebuilds it instead of serving stale data.
     """
-    _split_key(seed, split)  # validates the split before any work
-    spec = repr((SIMULATOR_VERSION, FingertipParams(), Circle(), ClassSpace()))
-    fingerprint = hashlib.sha256(spec.encode()).hexdigest()[:12]
-    path = cache_dir() / f"{split}-seed{seed}-{fingerprint}.nc"
+    path = cached_path(split, seed, params)
     if path.is_file():
         return load(path)
-    ds = simulate(split, seed)
+    ds = simulate(split, seed, params=params)
     save(ds, path)
     return ds
 

@@ -20,6 +20,7 @@ import numpy as np
 from palpate.exploration.contour import following_defaults, tangent_step
 from palpate.exploration.perception import active_perception
 from palpate.inference.evidence import check_thresholds, running
+from palpate.inference.filtering import angle_marginal, fold_belief
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS
 from palpate.world.objects import Circle
@@ -72,7 +73,11 @@ class LivePerception:
         kernel = active_perception(strategy, classes, u_fix=self.u_fix)
 
         def tap(params, state, taps, threshold):
-            return kernel.tap(state, likelihood.log_likelihood(params, taps), threshold)
+            """The state after a tap, whether it is still running, and whether it is sound (a
+            finite next move and a belief not -inf everywhere), in one dispatch."""
+            state = kernel.tap(state, likelihood.log_likelihood(params, taps), threshold)
+            sound = jnp.isfinite(state.xy).all() & jnp.isfinite(state.evidence.log_belief).any()
+            return state, running(state.evidence, max_taps), sound
 
         def conclude(strategy_state, state):
             strategy_state, conclusion = kernel.conclude(strategy_state, state)
@@ -83,6 +88,8 @@ class LivePerception:
         self.prior = jax.jit(kernel.prior)
         self.tap = jax.jit(tap)
         self.conclude = jax.jit(conclude)
+        self.angle_belief = jax.jit(lambda state: angle_marginal(
+            fold_belief(state.evidence.log_belief, classes), classes))  # fmt: skip
 
     def warm_up(self) -> None:
         """Compile every step now (two decisions' worth: a strategy's state after its first
@@ -91,12 +98,13 @@ class LivePerception:
         tap = np.full((N_SAMPLES, N_TAXELS), 240, np.uint8)
         for _ in range(2):
             state, strategy_state = self.prior(strategy_state, xy)
-            state = self.tap(self.params, state, tap, self.threshold)
+            state, *_ = self.tap(self.params, state, tap, self.threshold)
             strategy_state, *_ = jax.block_until_ready(self.conclude(strategy_state, state))
+        self.angle_belief(state).block_until_ready()
 
 
 def run_live(platform, perception: LivePerception, *, n_decisions: int, session=None,
-             on_decision=None) -> list[LiveDecision]:  # fmt: skip
+             on_decision=None, picture=None) -> list[LiveDecision]:  # fmt: skip
     """Contour following on ``platform`` from where it stands: ``n_decisions`` decisions.
 
     Args:
@@ -105,6 +113,8 @@ def run_live(platform, perception: LivePerception, *, n_decisions: int, session=
         perception: the jitted steps.
         session: a `Session` recording every tap and decision, or None.
         on_decision: called with each `LiveDecision` as it is taken (to print it, for one).
+        picture: a `palpate.io.picture.SessionPicture` given each decision and its angle
+            belief, after the move to the next decision is sent.
 
     Errors (a refused move, a timeout of the sensor) propagate: the platform has stopped itself.
     """
@@ -117,13 +127,12 @@ def run_live(platform, perception: LivePerception, *, n_decisions: int, session=
                                         jnp.asarray(platform.position(), jnp.float32))  # fmt: skip
         while True:
             tap, at = platform.tap(), np.asarray(state.xy)
-            state = p.tap(p.params, state, tap, p.threshold)
-            if not (np.isfinite(np.asarray(state.xy)).all()
-                    and bool(jnp.isfinite(state.evidence.log_belief).any())):  # fmt: skip
+            state, still_running, sound = p.tap(p.params, state, tap, p.threshold)
+            if not bool(sound):
                 raise RuntimeError(f"decision {index}: the belief or the next move is not finite "
                                    "(the likelihood gave NaN or -inf for every class); no move "
                                    "was sent")  # fmt: skip
-            done = not bool(running(state.evidence, p.max_taps))
+            done = not bool(still_running)
             if done:  # decide first: recording the tap is not on the way to the decision
                 strategy_state, conclusion, next_xy = p.conclude(strategy_state, state)
                 arrived = getattr(sensor, "last_frame_at", None)
@@ -149,4 +158,6 @@ def run_live(platform, perception: LivePerception, *, n_decisions: int, session=
             on_decision(decision)
         if index + 1 < n_decisions:
             platform.move_to(*np.asarray(next_xy, float))
+        if picture is not None:
+            picture.add(decision, np.asarray(p.angle_belief(state)))
     return decisions

@@ -8,7 +8,7 @@ from pathlib import Path
 import xarray as xr
 
 from palpate.exploration.experiment import RESULT_DIMS, RESULT_VARIABLES
-from palpate.io.datasets import refuse_foreign_storage
+from palpate.io.datasets import read_netcdf
 
 __all__ = ["load_results", "save_results"]
 
@@ -26,13 +26,7 @@ def load_results(path) -> xr.Dataset:
     """Read results written by `save_results`: FileNotFoundError if there is no file,
     ValueError unless it holds every variable of `run_experiment`'s results on their dims."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no results file {path}")
-    try:
-        refuse_foreign_storage(path)
-        results = xr.load_dataset(path, engine="h5netcdf")
-    except OSError as error:
-        raise ValueError(f"{path} is not a netCDF/HDF5 file: {error}") from error
+    results = read_netcdf(path, "no results file {path}")
     problems = [f"no {name}" if name not in results else f"{name} not on {RESULT_DIMS}"
                 for name in RESULT_VARIABLES if name not in results
                 or (name != "run_key" and results[name].dims != RESULT_DIMS)]  # fmt: skip

@@ -227,13 +227,14 @@ class RigPlatform:
 
 @contextlib.contextmanager
 def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed: int = 0,
-                  skin: SkinId = SkinId(), listeners=(), timeout_s: float = 1.0):  # fmt: skip
+                  skin: SkinId = SkinId(), listeners=(), timeout_s: float = 1.0,
+                  first_tap: int = 0):  # fmt: skip
     """The whole rig on one machine, as a context manager yielding a `RigPlatform`: a
-    `SimulatedPlatform` (``key``, ``stimulus``, ``start_mm``) moves, its fingertip in a session
-    of its own (drawn from ``key``: a live session is another mounting than the training
-    collection's), its taps go out as CAN
-    frames on a virtual bus of their own (``fault_rate`` and ``seed``: `PublishingTapper`), and a
-    `CanFingertip` (``skin``, ``listeners``, ``timeout_s``) reads them back."""
+    `SimulatedPlatform` (``key``, ``stimulus``, ``start_mm``, ``first_tap``) moves, its
+    fingertip in a session of its own (drawn from ``key``: a live session is another mounting
+    than the training collection's), its taps go out as CAN frames on a virtual bus of their
+    own (``fault_rate`` and ``seed``: `PublishingTapper`), and a `CanFingertip` (``skin``,
+    ``listeners``, ``timeout_s``) reads them back."""
     channel = f"palpate-{uuid.uuid4().hex}"
     # the frames keep the fingertip's timestamps, which the decoder's gap rule reads, not the
     # moment the simulator's thread got to send them
@@ -242,7 +243,8 @@ def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed
     try:
         params = FingertipParams()
         fingertip = SimulatedFingertip(params, draw_session(params, jax.random.fold_in(key, 1)))
-        world = SimulatedPlatform(key, fingertip, stimulus=stimulus, start_mm=start_mm)
+        world = SimulatedPlatform(key, fingertip, stimulus=stimulus, start_mm=start_mm,
+                                  first_tap=first_tap)  # fmt: skip
         sensor = CanFingertip(buses[1], skin, listeners=listeners, timeout_s=timeout_s)
         try:
             tapper = PublishingTapper(buses[0], world.tap, skin, fault_rate=fault_rate, seed=seed,

@@ -5,6 +5,7 @@ online inference on what a session recorded, even one that was killed."""
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -19,7 +20,21 @@ from palpate.io.live import LiveDecision, LivePerception, run_live
 from palpate.models.data import N_SAMPLES, N_TAXELS
 from palpate.world.protocols import Workspace
 
-__all__ = ["EndOfRecording", "Recording", "ReplayPlatform", "Session", "read_session", "replay"]
+__all__ = [
+    "KEPT",
+    "EndOfRecording",
+    "Recording",
+    "ReplayPlatform",
+    "Session",
+    "kept_file",
+    "read_session",
+    "replay",
+]
+
+# files a session's configuration names, kept in the session directory as <name>.npz, so a
+# session is whole by itself and replay follows no path out of it
+KEPT = ("params", "prior")
+PICTURE = "path.png"  # the session so far (`palpate.io.picture.SessionPicture`), kept by live
 
 
 class Session:
@@ -32,6 +47,9 @@ class Session:
       atomically after each tap (an HDF5 file appended to in place is not crash-safe).
     - ``session.jsonl``: one JSON object a line: ``start`` (the configuration), ``tap``,
       ``decision`` and ``end`` (how it ended).
+    - ``path.png``: left to ``palpate live`` (`PICTURE`), never found there before.
+    - ``params.npz`` and ``prior.npz``: copies of the files the configuration's `KEPT` entries
+      name (recorded as these names, the originals as ``params_from`` and ``prior_from``).
 
     ``frames`` is the logger to give the fingertip as a listener.
     """
@@ -42,13 +60,19 @@ class Session:
             raise FileExistsError(f"{self.directory} already holds a session; choose another")
         if Path(frames_name).name != frames_name:
             raise ValueError(f"frames_name must be a file name, got {frames_name!r}")
-        paths = {name: self.directory / name for name in (frames_name, "taps.nc", "session.jsonl")}
+        kept = {key: config[key] for key in KEPT if config.get(key) is not None}
+        names = (frames_name, "taps.nc", "session.jsonl", PICTURE,
+                 *(f"{key}.npz" for key in kept))  # fmt: skip
+        paths = {name: self.directory / name for name in names}
         taken = [name for name, p in paths.items() if p.exists() or p.is_symlink()]
         if taken:  # another's data, or a link that would write through to another file
             raise FileExistsError(f"{self.directory} already holds {', '.join(taken)} that are "
                                   "not a session's own; choose another directory")  # fmt: skip
         self.directory.mkdir(parents=True, exist_ok=True)
-        self.config = {**config, "frames": frames_name}
+        for key, source in kept.items():
+            shutil.copyfile(source, self.directory / f"{key}.npz")
+        self.config = {**config, "frames": frames_name, **{f"{k}_from": str(v) for k, v in
+                       kept.items()}, **{key: f"{key}.npz" for key in kept}}  # fmt: skip
         self.frames = can.Logger(self.directory / frames_name)
         self._events = (self.directory / "session.jsonl").open("a")
         self._taps, self._where, self._decision = [], [], []
@@ -214,14 +238,33 @@ def _is_count(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
+def kept_file(directory, config: dict, key: str) -> Path | None:
+    """The session's own copy of the file its configuration names under ``key`` (`KEPT`), or
+    None where it names none; ValueError where the name leads out of the session directory or
+    the file is gone."""
+    name = config.get(key)
+    if name is None:
+        return None
+    path = Path(directory) / str(name)
+    if not _plain_name(name) or not path.is_file() or path.is_symlink():
+        raise ValueError(f"the recorded {key} {name!r} is not a file of the session directory "
+                         f"{directory}; give --{key} to choose one")  # fmt: skip
+    return path
+
+
+def _plain_name(name) -> bool:
+    """Whether ``name`` names a file in a directory itself, not a path leading elsewhere."""
+    return isinstance(name, str) and Path(name).name == name and name not in ("", ".", "..")
+
+
 def _decode_log(directory: Path, name, skin: SkinId, problems: list):
     """The session's frames log decoded; a log that is missing or names a file outside the
     session directory decodes to nothing, with the problem said."""
-    if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
+    if not _plain_name(name):
         problems.append(f"the frames log {name!r} is not a file of the session directory; "
                         "taps are read from taps.nc")  # fmt: skip
         return decode_frames([], skin)
-    if not (directory / name).is_file():
+    if not (directory / name).is_file() or (directory / name).is_symlink():
         problems.append(f"no frames log {name}; taps are read from taps.nc")
         return decode_frames([], skin)
     with can.LogReader(directory / name) as frames:
@@ -269,8 +312,9 @@ class ReplayPlatform:
         return self.recording.taps[self.next - 1]
 
 
-def replay(recording: Recording, perception: LivePerception, *, on_decision=None):
-    """Rerun online inference on a recording's taps, in order, until they run out.
+def replay(recording: Recording, perception: LivePerception, *, on_decision=None, picture=None):
+    """Rerun online inference on a recording's taps, in order, until they run out
+    (``on_decision`` and ``picture`` as `run_live`'s).
 
     With the recorded settings the decisions are the recorded ones; with others the taps are
     still those taken where the recorded session went. Returns the decisions and the number of
@@ -285,7 +329,8 @@ def replay(recording: Recording, perception: LivePerception, *, on_decision=None
             on_decision(decision)
 
     try:
-        run_live(platform, perception, n_decisions=len(recording.taps), on_decision=collect)
+        run_live(platform, perception, n_decisions=len(recording.taps), on_decision=collect,
+                 picture=picture)  # fmt: skip
     except EndOfRecording:
         pass
     used = sum(d.taps for d in decisions)

@@ -22,6 +22,8 @@ class SimulatedPlatform:
         stimulus: the object on the table (a default `Circle` if None).
         workspace: travel limits.
         start_mm: the initial (x, y) position.
+        first_tap: taps already taken with ``key``: the taps continue as those of a platform
+            that took them (a resumed collection's).
     """
 
     def __init__(
@@ -31,13 +33,14 @@ class SimulatedPlatform:
         stimulus: Contour | None = None,
         workspace: Workspace = Workspace(),
         start_mm: tuple[float, float] = (0.0, 0.0),
+        first_tap: int = 0,
     ):
         self.sensor = SimulatedFingertip() if sensor is None else sensor
         self.stimulus = Circle() if stimulus is None else stimulus
         self.workspace = workspace
         workspace.check(*start_mm)
         self._xy = (float(start_mm[0]), float(start_mm[1]))
-        self._key = key
+        self._key = _skip(key, first_tap)
 
     def move_to(self, x_mm: float, y_mm: float) -> None:
         self.workspace.check(x_mm, y_mm)
@@ -55,3 +58,9 @@ class SimulatedPlatform:
             f"SimulatedPlatform(sensor={self.sensor!r}, stimulus={self.stimulus!r}, "
             f"workspace={self.workspace!r})"
         )
+
+
+@jax.jit
+def _skip(key, n):
+    """``key`` after ``n`` taps: each tap keeps the first half of a split."""
+    return jax.lax.fori_loop(0, n, lambda _, k: jax.random.split(k)[0], key)

@@ -154,4 +154,6 @@ def test_a_simulated_fingertips_taps_cross_a_virtual_bus():
 def test_a_skin_id_outside_its_fields_is_refused(fields, says):
     with pytest.raises(ValueError, match=says):
         SkinId(**fields)
+    with pytest.raises(ValueError, match=says):
+        SkinId()._replace(**fields)
     assert SkinId(np.int64(15), 15, [0, 7]).arbitration_ids() == {0x0FF, 0x7FF}

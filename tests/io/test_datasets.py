@@ -5,6 +5,7 @@ import xarray as xr
 
 from palpate.io import DatasetError, datasets
 from palpate.models import ClassSpace
+from palpate.world import FingertipParams
 
 SMALL = ClassSpace(n_angles=6, n_positions=6, position_step_mm=3.0, steps_per_position=1)
 
@@ -114,11 +115,13 @@ def test_unknown_split_is_refused():
 
 def test_default_is_built_once_and_cached(simulated_dir):
     train = datasets.default("train")
-    cached = list(datasets.cache_dir().glob("train-seed0-*.nc"))
-    assert len(cached) == 1
-    mtime = cached[0].stat().st_mtime_ns
+    cached = datasets.cached_path("train")
+    assert cached.is_file() and cached.parent == datasets.cache_dir()
+    mtime = cached.stat().st_mtime_ns
     np.testing.assert_array_equal(datasets.default("train")["taps"], train["taps"])
-    assert cached[0].stat().st_mtime_ns == mtime  # served from the cache, not rebuilt
+    assert cached.stat().st_mtime_ns == mtime  # served from the cache, not rebuilt
+    other = datasets.cached_path("train", params=FingertipParams(noise_sd_counts=1.0))
+    assert other != cached and other.parent == cached.parent  # another fingertip, another file
     # the CLI's seed-0 collection is the same data as the built-in default
     cli = datasets.load(simulated_dir / "train.nc")
     np.testing.assert_array_equal(cli["taps"], train["taps"])

@@ -206,3 +206,24 @@ def test_lines_of_no_known_event_are_skipped_and_said(recorded):
     assert recording.problems == ["2 lines of session.jsonl are no event palpate records "
                                   "(tap, decision, end); skipped"]  # fmt: skip
     assert recording.decisions == whole.decisions
+
+
+def test_a_session_keeps_its_own_copies_of_the_files_it_names(tmp_path):
+    from palpate.io.session import kept_file
+    from palpate.models.classes import ClassPrior
+    from palpate.models.params import save_prior
+
+    source = tmp_path / "mine.npz"
+    save_prior(source, ClassPrior(angle_probs=np.full(72, 1 / 72)))
+    directory = tmp_path / "session"
+    Session(directory, {"prior": str(source), "params": None}).close()
+    source.unlink()  # the session does not need the original
+    config = read_session(directory).config
+    assert config["prior"] == "prior.npz" and config["prior_from"] == str(source)
+    assert kept_file(directory, config, "prior") == directory / "prior.npz"
+    assert kept_file(directory, config, "params") is None
+    (tmp_path / "elsewhere.npz").write_bytes((directory / "prior.npz").read_bytes())
+    (directory / "link.npz").symlink_to(tmp_path / "elsewhere.npz")
+    for name in ("../elsewhere.npz", str(tmp_path / "elsewhere.npz"), "link.npz", "gone.npz"):
+        with pytest.raises(ValueError, match="is not a file of the session directory"):
+            kept_file(directory, {"prior": name}, "prior")

@@ -1,0 +1,136 @@
+"""A sweep on dask.distributed: each cell is one task, written to ``DIR/cells/`` the moment it
+is done (atomically), so a sweep killed at any point goes on where it stopped; the cells
+combine into one dataset with a dimension per axis."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import jax
+import numpy as np
+import pandas as pd
+import xarray as xr
+from tqdm.auto import tqdm
+
+from palpate.adaptation import strategy_named
+from palpate.exploration import DatasetEnvironment, SimulatedEnvironment, run_experiment
+from palpate.io import datasets
+from palpate.io.datasets import read_netcdf
+from palpate.io.results import save_results
+from palpate.models import likelihood_named
+from palpate.sweeps.spec import Spec, cell_name
+from palpate.world import FingertipParams, object_named
+
+__all__ = ["combine", "load_sweep", "run_cell", "sweep"]
+
+
+def run_cell(fixed: dict, cell: dict) -> xr.Dataset:
+    """One cell: `run_experiment` with the settings ``fixed | cell``, as `palpate reproduce`
+    runs it (the likelihood fitted on the train collection, the test collection as the world),
+    both collections simulated with the cell's fingertip parameters (and cached, so the cells
+    of one fingertip simulate them once); one coordinate per axis."""
+    settings = {**fixed, **cell}
+    overrides = {k: v for k, v in settings.items() if k in FingertipParams._fields}
+    fingertip = FingertipParams()._replace(**overrides)
+    train, test = (datasets.default(split, params=fingertip) for split in datasets.SPLITS)
+    world = (SimulatedEnvironment(fingertip, session=datasets.session("test", params=fingertip))
+             if settings["environment"] == "simulated" else DatasetEnvironment(test))  # fmt: skip
+    likelihood = likelihood_named(settings["likelihood"])
+    strategy = strategy_named(settings["strategy"], settings["forward"], settings["confidence"])
+    results = run_experiment(
+        likelihood, likelihood.fit(train), world, strategies=[strategy],
+        thresholds=settings["thresholds"], n_runs=settings["runs"],
+        n_decisions=settings["decisions"], key=jax.random.PRNGKey(settings["seed"]),
+        contour=object_named(settings["object"]), max_taps=settings["max_taps"], progress=False,
+    ).isel(strategy=0, drop=True)  # fmt: skip
+    results.attrs = {"cell": json.dumps(cell), "settings": json.dumps(settings)}
+    return results.expand_dims({name: [value] for name, value in cell.items()})
+
+
+def sweep(spec: Spec, out, *, client=None, workers: int | None = None,
+          progress: bool = True) -> xr.Dataset:  # fmt: skip
+    """Run every cell of ``spec`` not yet in ``out/cells/`` on ``client`` (a
+    `distributed.Client`; None: a `LocalCluster` of ``workers`` processes, one thread each),
+    then combine them all into ``out/sweep.nc``; returns that dataset.
+
+    ``out/spec.json`` records the sweep; ``out`` holding another is refused (ValueError)."""
+    from distributed import Client, LocalCluster, as_completed
+
+    out = Path(out)
+    cells_dir, recorded = out / "cells", out / "spec.json"
+    if recorded.is_file() and recorded.read_text() != spec.canonical():
+        raise ValueError(f"{out} holds another sweep (spec.json differs); choose another --out")
+    cells_dir.mkdir(parents=True, exist_ok=True)
+    _write_atomic(recorded, lambda tmp: tmp.write_text(spec.canonical()))
+    every = spec.cells()
+    todo = [cell for cell in every if not (cells_dir / f"{cell_name(cell)}.nc").is_file()]
+    if todo:
+        own = client is None
+        if own:  # its workers share JAX's persistent cache: a program compiles once a sweep
+            cache = os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(datasets.cache_dir() / "jax")
+            cluster = LocalCluster(n_workers=workers or min(len(todo), os.cpu_count() or 1),
+                                   threads_per_worker=1, processes=True,
+                                   env={"JAX_COMPILATION_CACHE_DIR": cache})  # fmt: skip
+            client = Client(cluster)
+        try:
+            futures = {client.submit(run_cell, spec.fixed, cell, key=f"cell-{cell_name(cell)}",
+                                     pure=False): cell for cell in todo}  # fmt: skip
+            with tqdm(total=len(every), initial=len(every) - len(todo), unit="cell",
+                      desc="sweep", disable=not progress) as bar:  # fmt: skip
+                for future in as_completed(futures):
+                    path = cells_dir / f"{cell_name(futures[future])}.nc"
+                    _write_atomic(path, lambda tmp, f=future: save_results(f.result(), tmp))
+                    bar.update()
+        finally:
+            if own:
+                client.close()
+                cluster.close()
+    combined = combine(spec, out)
+    _write_atomic(out / "sweep.nc", lambda tmp: save_results(combined, tmp))
+    return combined
+
+
+def combine(spec: Spec, out) -> xr.Dataset:
+    """The cells in ``out/cells/`` as one dataset: dims ``(*axes, threshold, run, decision)``
+    in SPEC's order; ``attrs["spec"]`` the sweep."""
+    cells = {cell_name(c): c for c in spec.cells()}
+
+    def nest(axes: list, chosen: dict) -> xr.Dataset:
+        if not axes:
+            return xr.load_dataset(Path(out) / "cells" / f"{cell_name(chosen)}.nc",
+                                   engine="h5netcdf")  # fmt: skip
+        name, rest = axes[0], axes[1:]
+        # the axis's values from SPEC: concatenated coordinates would keep the first's width
+        values = pd.Index(np.array(spec.axes[name]), name=name)
+        return xr.concat([nest(rest, {**chosen, name: v}).drop_vars(name)
+                          for v in spec.axes[name]], dim=values, combine_attrs="drop")  # fmt: skip
+
+    missing = [n for n in cells if not (Path(out) / "cells" / f"{n}.nc").is_file()]
+    if missing:
+        raise ValueError(f"{out} lacks {len(missing)} cells, the first {missing[0]}")
+    combined = nest(list(spec.axes), {})
+    combined.attrs = {"spec": spec.canonical()}
+    return combined
+
+
+def _write_atomic(path: Path, write) -> None:
+    """``write(tmp)`` then rename to ``path``: a kill never leaves half a file under its name."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        write(tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    tmp.replace(path)
+
+
+def load_sweep(path) -> xr.Dataset:
+    """A sweep's combined dataset (``DIR/sweep.nc``), refused (ValueError) unless it is one."""
+    combined = read_netcdf(path, "no sweep at {path} (palpate sweep writes DIR/sweep.nc)")
+    tail = ("threshold", "run", "decision")
+    if ("spec" not in combined.attrs or "angle_error_deg" not in combined
+            or combined["angle_error_deg"].dims[-3:] != tail):  # fmt: skip
+        raise ValueError(f"{path} is not a sweep's dataset (palpate sweep writes them)")
+    return combined
