@@ -1,5 +1,6 @@
 import os
 
+import jax
 import pytest
 from hypothesis import settings
 
@@ -19,6 +20,18 @@ def pytest_collection_modifyitems(items):
         for name in SHARED:
             if name in item.fixturenames:
                 item.add_marker(pytest.mark.xdist_group(name))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _compiled_once(tmp_path_factory):
+    """One persistent JAX compilation cache for the session, its xdist workers and the processes
+    they start (sweeps' workers, killed sessions): a program compiled by one test is served to
+    the next that builds it again (experiments jit afresh at every call), not compiled twice."""
+    root = tmp_path_factory.getbasetemp()
+    cache = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "jax-cache"
+    cache.mkdir(exist_ok=True)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
+    jax.config.update("jax_compilation_cache_dir", str(cache))
 
 
 @pytest.fixture(autouse=True, scope="session")

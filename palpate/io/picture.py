@@ -8,6 +8,7 @@ import multiprocessing
 import os
 from pathlib import Path
 
+import jax
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -25,9 +26,9 @@ def draw_session(decisions, contour, angle_belief, classes: ClassSpace = ClassSp
     path_ax = fig.add_subplot(1, 2, 1)
     outline = np.array([[float(v) for v in contour.boundary(f)] for f in np.linspace(0, 1, 181)])
     path_ax.fill(outline[:, 0], outline[:, 1], color="0.85", label="object")
-    xy = np.array([[d.x_mm, d.y_mm] for d in decisions]).reshape(-1, 2)
-    offsets = np.array([float(contour.edge_pose(x, y).offset_mm) for x, y in xy])
-    lost = classes.off_band(offsets) if len(xy) else np.zeros(0, bool)
+    xy = np.array([[d.x_mm, d.y_mm] for d in decisions], np.float32).reshape(-1, 2)
+    offsets = np.asarray(jax.vmap(contour.edge_pose)(xy[:, 0], xy[:, 1]).offset_mm)
+    lost = classes.off_band(offsets)
     path_ax.plot(xy[:, 0], xy[:, 1], ".-", ms=3, lw=0.8, label="decisions")
     if lost.any():
         path_ax.plot(xy[lost, 0], xy[lost, 1], "x", color="C3", ms=5, label="lost (off the band)")

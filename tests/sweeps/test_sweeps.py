@@ -18,8 +18,8 @@ from palpate.models import likelihood_named
 from palpate.sweeps import cell_name, read_spec, sweep
 from palpate.world import FingertipParams
 
-# two axes that leave the compiled experiment alone (a seed, a fingertip parameter), so two
-# workers compile it once each
+# two axes that leave the compiled experiment alone (a seed, a fingertip parameter): with the
+# session's persistent compilation cache (conftest) it compiles once for this module
 SPEC = """
 [sweep]
 runs = 3
@@ -34,19 +34,7 @@ noise_sd_counts = [0.4, 0.8]
 
 
 @pytest.fixture(scope="module")
-def compiled_once(tmp_path_factory):
-    """JAX's persistent compilation cache, for this process, the sweeps' workers and their
-    subprocesses: the experiment compiles once for the whole module."""
-    cache = str(tmp_path_factory.mktemp("jax-cache"))
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = cache
-    jax.config.update("jax_compilation_cache_dir", cache)
-    yield cache
-    jax.config.update("jax_compilation_cache_dir", None)
-    del os.environ["JAX_COMPILATION_CACHE_DIR"]
-
-
-@pytest.fixture(scope="module")
-def expected(compiled_once):
+def expected():
     """`SPEC`'s cells as `run_experiment` calls: ``{(seed, noise): results}``."""
     likelihood, cells = likelihood_named("gaussian"), {}
     for noise in (0.4, 0.8):
