@@ -9,7 +9,7 @@ tap, but an environment with a finite set of taps precomputes their likelihoods 
 from __future__ import annotations
 
 from functools import partial
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -56,8 +56,12 @@ class _TapObserver:
 
     def clamp(self, offset_mm):
         """Displacement from the start of the band, clamped to the band's recorded range."""
-        last = self.classes.displacements_mm[-1]
-        return jnp.clip(offset_mm + self.classes.edge_mm, 0.0, last)
+        return clamp_to_band(self.classes, offset_mm)
+
+
+def clamp_to_band(classes: ClassSpace, offset_mm):
+    """`_TapObserver.clamp` for ``classes``."""
+    return jnp.clip(offset_mm + classes.edge_mm, 0.0, classes.displacements_mm[-1])
 
 
 class SimulatedEnvironment(_TapObserver):
@@ -96,15 +100,8 @@ class DatasetEnvironment(_TapObserver):
         self.classes, self.n_nearest = classes, n_nearest
         self.taps = jnp.asarray(dataset["taps"].values)  # [orientation, step, sample, taxel]
 
-    def _index(self, key, angle_deg, offset_mm):
-        c = self.classes
-        n_steps = c.n_positions * c.steps_per_position
-        nearest = jnp.round(self.clamp(offset_mm) / c.displacement_step_mm).astype(int)
-        first = jnp.clip(nearest - (self.n_nearest - 1) // 2, 0, n_steps - self.n_nearest)
-        return c.angle_class_of(angle_deg), first + jax.random.randint(key, (), 0, self.n_nearest)
-
     def tap(self, key, angle_deg, offset_mm):
-        return self.taps[self._index(key, angle_deg, offset_mm)]
+        return self.taps[_NearestTap(self.classes, self.n_nearest).index(key, angle_deg, offset_mm)]
 
     def log_likelihood_table(self, likelihood, params) -> jnp.ndarray:
         """Every recorded tap's log-likelihood: ``[orientation, step, n_classes]``."""
@@ -116,7 +113,24 @@ class DatasetEnvironment(_TapObserver):
     def observer(self, likelihood, params):
         """Looks up the drawn tap's log-likelihood in a table computed once (an argument of the
         jitted experiment, not a constant XLA would fold: 34 MB for the default dataset)."""
-        return Partial(self._look_up, self.log_likelihood_table(likelihood, params))
+        return Partial(_NearestTap(self.classes, self.n_nearest),
+                       self.log_likelihood_table(likelihood, params))  # fmt: skip
 
-    def _look_up(self, table, key, angle_deg, offset_mm):
-        return table[self._index(key, angle_deg, offset_mm)]
+
+class _NearestTap(NamedTuple):
+    """Which recorded tap a pose draws (`DatasetEnvironment`); called, that tap's row of a
+    table. A value, not a bound method: two environments alike are one observer to `jax.jit`,
+    so the experiments of a sweep's cells share one compiled program."""
+
+    classes: ClassSpace
+    n_nearest: int
+
+    def index(self, key, angle_deg, offset_mm):
+        c = self.classes
+        n_steps = c.n_positions * c.steps_per_position
+        nearest = jnp.round(clamp_to_band(c, offset_mm) / c.displacement_step_mm).astype(int)
+        first = jnp.clip(nearest - (self.n_nearest - 1) // 2, 0, n_steps - self.n_nearest)
+        return c.angle_class_of(angle_deg), first + jax.random.randint(key, (), 0, self.n_nearest)
+
+    def __call__(self, table, key, angle_deg, offset_mm):
+        return table[self.index(key, angle_deg, offset_mm)]

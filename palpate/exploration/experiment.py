@@ -17,7 +17,7 @@ from palpate.inference.evidence import check_thresholds
 from palpate.models.classes import ClassSpace
 from palpate.world.objects import Circle
 
-__all__ = ["PAPER_THRESHOLDS", "RESULT_DIMS", "RESULT_VARIABLES", "run_experiment"]
+__all__ = ["PAPER_THRESHOLDS", "RESULT_DIMS", "RESULT_VARIABLES", "run_experiment", "usable_cores"]
 
 PAPER_THRESHOLDS = tuple(np.round(np.r_[np.arange(0.0, 0.951, 0.05), 0.99], 2))
 
@@ -97,7 +97,7 @@ def run_experiment(
     # each holds every threshold, highest first: its last runs are its shortest
     jobs = np.array([(h, i) for h in np.argsort(-thresholds, kind="stable")
                      for i in range(n_runs)])  # fmt: skip
-    workers = os.cpu_count() or 1
+    workers = usable_cores()
     n_calls = max(min(workers, len(jobs)), -(-len(jobs) // runs_per_call))
     per_call = -(-len(jobs) // n_calls)
     shape = (len(strategies), len(thresholds), n_runs, n_decisions)
@@ -107,16 +107,12 @@ def run_experiment(
     with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
               disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
         for s, strategy in enumerate(strategies):
-            # the observer is an argument: its arrays (a dataset's table of log-likelihoods)
-            # would be constants XLA folds, compiled anew for every likelihood's parameters
-            runs = jax.jit(partial(
-                contour_runs, strategy=strategy, contour=contour, classes=classes,
+            runs = _compiled_runs(
+                keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32), observe=observe,
+                n_runs=np.int32(per_call), strategy=strategy, contour=contour, classes=classes,
                 n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
                 start_spread_mm=start_spread_mm, n_lanes=n_lanes,
-            ))  # fmt: skip
-            # compiled here, once: threads calling a jitted function first would each compile it
-            runs = runs.lower(keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32),
-                              observe=observe, n_runs=np.int32(per_call)).compile()  # fmt: skip
+            )  # fmt: skip
 
             def call(share, runs=runs):
                 padded = np.resize(share, (per_call, 2))  # one shape for every call
@@ -132,6 +128,27 @@ def run_experiment(
                     field[s, share[:, 0], share[:, 1]] = value
     return _to_dataset(records, keys, strategies, thresholds, classes, likelihood, contour,
                        environment)  # fmt: skip
+
+
+# the settings of `contour_runs` its program is compiled for; the observer is an argument: its
+# arrays (a dataset's table of log-likelihoods) as constants XLA would fold, compiled anew for
+# every likelihood's parameters
+_STATIC = ("strategy", "contour", "classes", "n_decisions", "max_taps", "step_mm", "u_fix",
+           "start_spread_mm", "n_lanes")  # fmt: skip
+_contour_runs = jax.jit(contour_runs, static_argnames=_STATIC)
+
+
+def _compiled_runs(*args, observe, n_runs, **static):
+    """`contour_runs` compiled for these arguments' shapes and these settings, here, once:
+    threads calling a jitted function first would each compile it. Compiled once a process for
+    hashable settings (a sweep's cells, a reproduction's strategies), afresh for a strategy that
+    holds arrays (a prior read from a file)."""
+    try:
+        hash(tuple(static.values()))
+        lower = partial(_contour_runs.lower, **static)
+    except TypeError:
+        lower = jax.jit(partial(contour_runs, **static)).lower
+    return lower(*args, observe=observe, n_runs=n_runs).compile()
 
 
 def _key_words(keys) -> np.ndarray:
@@ -181,3 +198,9 @@ def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, e
             "start and its taps' noise), so errors are paired by run",
         },
     )
+
+
+def usable_cores() -> int:
+    """The cores this process may run on: its affinity where the OS keeps one (a sweep's worker
+    holds a share of the machine), else every core."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

@@ -4,18 +4,22 @@ combine into one dataset with a dimension per axis."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
 
+import dask
 import jax
 import numpy as np
 import pandas as pd
 import xarray as xr
+from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 from tqdm.auto import tqdm
 
 from palpate.adaptation import strategy_named
 from palpate.exploration import DatasetEnvironment, SimulatedEnvironment, run_experiment
+from palpate.exploration.experiment import usable_cores
 from palpate.io import datasets
 from palpate.io.datasets import read_netcdf
 from palpate.io.results import save_results
@@ -23,7 +27,9 @@ from palpate.models import likelihood_named
 from palpate.sweeps.spec import Spec, cell_name
 from palpate.world import FingertipParams, object_named
 
-__all__ = ["combine", "load_sweep", "run_cell", "sweep"]
+__all__ = ["ShareCores", "combine", "load_sweep", "run_cell", "sweep"]
+
+_PRE_SPAWN = "distributed.nanny.pre-spawn-environ"  # dask settings of a worker before it starts
 
 
 def run_cell(fixed: dict, cell: dict) -> xr.Dataset:
@@ -52,12 +58,11 @@ def run_cell(fixed: dict, cell: dict) -> xr.Dataset:
 def sweep(spec: Spec, out, *, client=None, workers: int | None = None,
           progress: bool = True) -> xr.Dataset:  # fmt: skip
     """Run every cell of ``spec`` not yet in ``out/cells/`` on ``client`` (a
-    `distributed.Client`; None: a `LocalCluster` of ``workers`` processes, one thread each),
-    then combine them all into ``out/sweep.nc``; returns that dataset.
+    `distributed.Client`; None: a `LocalCluster` of ``workers`` processes, one thread each,
+    each on its share of the cores), then combine them all into ``out/sweep.nc``; returns that
+    dataset.
 
     ``out/spec.json`` records the sweep; ``out`` holding another is refused (ValueError)."""
-    from distributed import Client, LocalCluster, as_completed
-
     out = Path(out)
     cells_dir, recorded = out / "cells", out / "spec.json"
     if recorded.is_file() and recorded.read_text() != spec.canonical():
@@ -70,10 +75,14 @@ def sweep(spec: Spec, out, *, client=None, workers: int | None = None,
         own = client is None
         if own:  # its workers share JAX's persistent cache: a program compiles once a sweep
             cache = os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(datasets.cache_dir() / "jax")
-            cluster = LocalCluster(n_workers=workers or min(len(todo), os.cpu_count() or 1),
-                                   threads_per_worker=1, processes=True,
-                                   env={"JAX_COMPILATION_CACHE_DIR": cache})  # fmt: skip
+            workers = workers or min(len(todo), usable_cores())
+            # dask's nanny starts workers with glibc's MALLOC_TRIM_THRESHOLD_ at 64 KiB: XLA's
+            # buffers, freed and mapped afresh at every step, about doubled a cell's time
+            with dask.config.set({f"{_PRE_SPAWN}.MALLOC_TRIM_THRESHOLD_": None}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       env={"JAX_COMPILATION_CACHE_DIR": cache})  # fmt: skip
             client = Client(cluster)
+            client.register_plugin(ShareCores(workers))
         try:
             futures = {client.submit(run_cell, spec.fixed, cell, key=f"cell-{cell_name(cell)}",
                                      pure=False): cell for cell in todo}  # fmt: skip
@@ -113,6 +122,28 @@ def combine(spec: Spec, out) -> xr.Dataset:
     combined = nest(list(spec.axes), {})
     combined.attrs = {"spec": spec.canonical()}
     return combined
+
+
+class ShareCores(WorkerPlugin):
+    """Worker ``i`` of ``n`` (a `LocalCluster` names them 0 to n - 1, a restarted one keeps its
+    name) runs on the i-th of n equal shares of the cores, set for every thread before its first
+    cell: a cell spreads over all the cores it may use (`usable_cores`), and n workers each
+    spreading over every core contend for them (measured: benchmarks/sweep_scaling.py)."""
+
+    idempotent = True
+
+    def __init__(self, n_workers: int):
+        self.n_workers = n_workers
+
+    def setup(self, worker) -> None:
+        tasks = Path("/proc/self/task")  # the threads, each with an affinity of its own
+        if not (hasattr(os, "sched_setaffinity") and tasks.is_dir()):
+            return  # no affinity to set (macOS, Windows): the workers share the cores
+        cores, i = sorted(os.sched_getaffinity(0)), int(worker.name) % self.n_workers
+        start, stop = i * len(cores) // self.n_workers, (i + 1) * len(cores) // self.n_workers
+        for thread in tasks.iterdir():  # more workers than cores: one core each, shared
+            with contextlib.suppress(ProcessLookupError):  # a thread that has ended since
+                os.sched_setaffinity(int(thread.name), cores[start : max(stop, start + 1)])
 
 
 def _write_atomic(path: Path, write) -> None:

@@ -8,7 +8,7 @@ import pytest
 from palpate.adaptation import Active
 from palpate.exploration import DatasetEnvironment, follow_contour, run_experiment
 from palpate.exploration.contour import follow_edges, start_position
-from palpate.models import ClassSpace, HistogramLikelihood
+from palpate.models import ClassPrior, ClassSpace, HistogramLikelihood
 from palpate.world import Circle
 
 SPACE = ClassSpace()
@@ -84,6 +84,32 @@ def test_experiment_equals_a_plain_loop_over_runs(fitted):
             np.testing.assert_array_equal(got.taps, record.taps)
             np.testing.assert_array_equal(got.angle_deg, np.asarray(record.angle_class) * 5.0)
             np.testing.assert_allclose(got.x_mm, record.x_mm, rtol=1e-6)
+
+
+def test_experiments_alike_share_one_compiled_program(fitted, default_pair):
+    """A second experiment with equal settings (another environment on the same recordings,
+    another fit's arrays) traces and compiles nothing: a sweep's cells pay for one program. A
+    strategy that holds arrays (a prior from a file) cannot be a key: it is traced afresh."""
+    likelihood, params, environment = fitted
+    settings = dict(thresholds=[0.5], n_runs=2, n_decisions=2, progress=False)
+    run_experiment(likelihood, params, environment, **settings)
+    events = []
+
+    def listen(name, seconds, **kwargs):
+        events.append(name)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        refit = jax.tree.map(np.array, params)  # copies: other arrays, the same shapes
+        run_experiment(likelihood, refit, DatasetEnvironment(default_pair[1]), **settings)
+        alike = list(events)
+        prior = ClassPrior(angle_probs=np.full(SPACE.n_angles, 1 / SPACE.n_angles))
+        run_experiment(likelihood, params, environment, strategies=[Active(class_prior=prior)],
+                       **settings)  # fmt: skip
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert not [name for name in alike if "/compile/" in name], alike
+    assert "/jax/core/compile/jaxpr_trace_duration" in events[len(alike) :]
 
 
 def test_the_paper_experiment_on_the_default_data(default_pair):

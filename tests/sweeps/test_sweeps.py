@@ -16,6 +16,7 @@ from palpate.exploration import DatasetEnvironment, run_experiment
 from palpate.io import datasets
 from palpate.models import likelihood_named
 from palpate.sweeps import cell_name, read_spec, sweep
+from palpate.sweeps.run import ShareCores
 from palpate.world import FingertipParams
 
 # two axes that leave the compiled experiment alone (a seed, a fingertip parameter): with the
@@ -122,6 +123,25 @@ def test_a_bad_spec_gets_one_clear_error_before_any_work(tmp_path, text, says):
         read_spec_text(tmp_path, text)
     with pytest.raises(ValueError, match="cannot read the sweep SPEC"):
         read_spec(tmp_path / "none.toml")
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity on this OS")
+def test_a_sweeps_own_workers_each_run_on_a_share_of_the_cores():
+    def affinities():  # of every thread, the ones XLA starts with the first computation included
+        jax.numpy.ones(2).sum().block_until_ready()
+        return {frozenset(os.sched_getaffinity(int(t))) for t in os.listdir("/proc/self/task")}
+
+    cores = os.sched_getaffinity(0)
+    with (distributed.LocalCluster(n_workers=2, threads_per_worker=1) as cluster,
+          distributed.Client(cluster) as client):  # fmt: skip
+        client.register_plugin(ShareCores(2))
+        shares = [share for per_thread in client.run(affinities).values()
+                  for share in per_thread]  # fmt: skip
+    assert len(shares) == 2, "each worker's threads all on one share"
+    if len(cores) >= 2:
+        assert shares[0] | shares[1] == cores and not shares[0] & shares[1]
+    else:
+        assert shares == [cores, cores]
 
 
 def test_a_worker_killed_mid_cell_is_retried(tmp_path, expected):
