@@ -16,6 +16,7 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
+from palpate.io.files import write_atomic
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS
 from palpate.world.objects import Circle
@@ -75,9 +76,7 @@ class Journal:
             self.directory.mkdir(parents=True, exist_ok=True)
             if path.exists():
                 raise FileExistsError(f"{path} is not a journal's own; choose another directory")
-            tmp = plan.with_name(f"plan.json.{os.getpid()}.part")
-            tmp.write_text(json.dumps(settings, indent=1))
-            tmp.replace(plan)
+            write_atomic(plan, lambda tmp: tmp.write_text(json.dumps(settings, indent=1)))
         self._file = path.open("ab")
         whole = self._file.tell() // TAP_BYTES
         self._file.truncate(whole * TAP_BYTES)  # a tap a kill cut short

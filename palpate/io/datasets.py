@@ -17,6 +17,7 @@ import platformdirs
 import xarray as xr
 
 from palpate.io.collection import collection_dataset, collection_plan
+from palpate.io.files import write_atomic
 from palpate.models.classes import ClassSpace
 from palpate.models.data import DatasetError, kind_of, validate
 from palpate.world.fingertip import FingertipParams, FingertipSession, draw_session, simulate_taps
@@ -47,14 +48,8 @@ def save(ds: xr.Dataset, path: str | os.PathLike, classes: ClassSpace = ClassSpa
     path = Path(path)
     validate(ds, classes, source=f"dataset to save at {path}", kind=kind_of(ds))
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.part")  # two writers never share one
-    try:
-        ds.to_netcdf(tmp, engine="h5netcdf", encoding={"taps": {"zlib": True, "complevel": 4}})
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    tmp.replace(path)  # atomic: a crash never leaves a half-written dataset under its name
-    return path
+    encoding = {"taps": {"zlib": True, "complevel": 4}}
+    return write_atomic(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding))
 
 
 def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Dataset:

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
-import os
+from functools import partial
 from pathlib import Path
 
 import jax
 import numpy as np
 from matplotlib.figure import Figure
 
+from palpate.io.files import write_atomic
 from palpate.models.classes import ClassSpace
 
 __all__ = ["SessionPicture", "draw_session"]
@@ -114,10 +115,8 @@ def _draw_loop(conn, path: Path, contour, classes: ClassSpace) -> None:
                 belief = item[1]
         if error is None and len(decisions) > drawn:
             try:
-                tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-                draw_session(decisions, contour, belief, classes).savefig(tmp, dpi=90,
-                                                                          format="png")  # fmt: skip
-                tmp.replace(path)
+                figure = draw_session(decisions, contour, belief, classes)
+                write_atomic(path, partial(figure.savefig, dpi=90, format="png"))
                 drawn = len(decisions)
             except Exception as failure:  # a picture must never stop the rig
                 error = f"{type(failure).__name__}: {failure}"

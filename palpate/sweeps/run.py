@@ -22,6 +22,7 @@ from palpate.exploration import DatasetEnvironment, SimulatedEnvironment, run_ex
 from palpate.exploration.experiment import usable_cores
 from palpate.io import datasets
 from palpate.io.datasets import read_netcdf
+from palpate.io.files import write_atomic
 from palpate.io.results import save_results
 from palpate.models import likelihood_named
 from palpate.sweeps.spec import Spec, cell_name
@@ -68,7 +69,7 @@ def sweep(spec: Spec, out, *, client=None, workers: int | None = None,
     if recorded.is_file() and recorded.read_text() != spec.canonical():
         raise ValueError(f"{out} holds another sweep (spec.json differs); choose another --out")
     cells_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomic(recorded, lambda tmp: tmp.write_text(spec.canonical()))
+    write_atomic(recorded, lambda tmp: tmp.write_text(spec.canonical()))
     every = spec.cells()
     todo = [cell for cell in every if not (cells_dir / f"{cell_name(cell)}.nc").is_file()]
     if todo:
@@ -90,14 +91,14 @@ def sweep(spec: Spec, out, *, client=None, workers: int | None = None,
                       desc="sweep", disable=not progress) as bar:  # fmt: skip
                 for future in as_completed(futures):
                     path = cells_dir / f"{cell_name(futures[future])}.nc"
-                    _write_atomic(path, lambda tmp, f=future: save_results(f.result(), tmp))
+                    write_atomic(path, lambda tmp, f=future: save_results(f.result(), tmp))
                     bar.update()
         finally:
             if own:
                 client.close()
                 cluster.close()
     combined = combine(spec, out)
-    _write_atomic(out / "sweep.nc", lambda tmp: save_results(combined, tmp))
+    write_atomic(out / "sweep.nc", lambda tmp: save_results(combined, tmp))
     return combined
 
 
@@ -144,17 +145,6 @@ class ShareCores(WorkerPlugin):
         for thread in tasks.iterdir():  # more workers than cores: one core each, shared
             with contextlib.suppress(ProcessLookupError):  # a thread that has ended since
                 os.sched_setaffinity(int(thread.name), cores[start : max(stop, start + 1)])
-
-
-def _write_atomic(path: Path, write) -> None:
-    """``write(tmp)`` then rename to ``path``: a kill never leaves half a file under its name."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        write(tmp)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    tmp.replace(path)
 
 
 def load_sweep(path) -> xr.Dataset:
