@@ -20,8 +20,6 @@ __all__ = ["main"]
 def _dataset_simulate(args) -> None:
     from palpate.io import datasets
 
-    if not 0 <= args.seed < 2**32:
-        raise ValueError(f"--seed must be in [0, 2**32), got {args.seed}")
     out = Path(args.out)
     for split in datasets.SPLITS:
         start = time.perf_counter()
@@ -252,9 +250,8 @@ def _checked_rig(args):
     if not args.simulate and not (args.interface and args.channel and args.rcx):
         raise ValueError("the real rig needs --interface, --channel and --rcx; or use --simulate")
     skin = SkinId(args.board, args.triangle)
-    if not 0 <= args.faults <= MAX_FAULT_RATE or not 0 <= args.seed < 2**32:
-        raise ValueError(f"--faults must be in [0, {MAX_FAULT_RATE}] and --seed in [0, 2**32), "
-                         f"got {args.faults} and {args.seed}")  # fmt: skip
+    if not 0 <= args.faults <= MAX_FAULT_RATE:
+        raise ValueError(f"--faults must be in [0, {MAX_FAULT_RATE}], got {args.faults}")
     return skin
 
 
@@ -687,6 +684,8 @@ def _add_bayes_argument(parser) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if not 0 <= getattr(args, "seed", 0) < 2**32:  # every command's --seed, before any work
+            raise ValueError(f"--seed must be in [0, 2**32), got {args.seed}")
         args.run(args)
     except (ValueError, OSError, RuntimeError, ImportError) as error:
         print(f"palpate: error: {error}", file=sys.stderr)
