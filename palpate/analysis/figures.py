@@ -10,6 +10,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
+from palpate.world.objects import outline  # noqa: E402
+
 __all__ = [
     "adaptive_strategies",
     "plot_adaptation",
@@ -142,12 +144,11 @@ def plot_paths(results: xr.Dataset, contour, thresholds=(0.0, 0.5, 0.99), n_runs
     strategy = results.strategy.values[0] if strategy is None else strategy
     available = results.threshold.values
     chosen = [available[np.argmin(np.abs(available - t))] for t in thresholds]
-    outline = np.array([[float(v) for v in contour.boundary(f)]
-                        for f in np.linspace(0, 1, 181)])  # fmt: skip
+    edge = outline(contour)
     fig, axes = plt.subplots(1, len(chosen), figsize=(4.2 * len(chosen), 4.4),
                              constrained_layout=True, squeeze=False)  # fmt: skip
     for ax, threshold in zip(axes[0], chosen, strict=True):
-        ax.fill(outline[:, 0], outline[:, 1], color="0.85", label="object")
+        ax.fill(edge[:, 0], edge[:, 1], color="0.85", label="object")
         sel = results.sel(strategy=strategy, threshold=threshold)
         for run in range(min(n_runs, sel.sizes["run"])):
             path = sel.isel(run=run)

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 
 from palpate.io.files import write_atomic
 from palpate.models.classes import ClassSpace
+from palpate.world.objects import outline
 
 __all__ = ["SessionPicture", "draw_session"]
 
@@ -25,8 +26,8 @@ def draw_session(decisions, contour, angle_belief, classes: ClassSpace = ClassSp
     can be drawn off the main thread."""
     fig = Figure(figsize=(9.0, 4.4), layout="constrained")
     path_ax = fig.add_subplot(1, 2, 1)
-    outline = np.array([[float(v) for v in contour.boundary(f)] for f in np.linspace(0, 1, 181)])
-    path_ax.fill(outline[:, 0], outline[:, 1], color="0.85", label="object")
+    edge = outline(contour)
+    path_ax.fill(edge[:, 0], edge[:, 1], color="0.85", label="object")
     xy = np.array([[d.x_mm, d.y_mm] for d in decisions], np.float32).reshape(-1, 2)
     offsets = np.asarray(jax.vmap(contour.edge_pose)(xy[:, 0], xy[:, 1]).offset_mm)
     lost = classes.off_band(offsets)

@@ -14,11 +14,21 @@ from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from palpate.registry import Registry
 from palpate.types import Array, ArrayLike, Float, Scalar
 
-__all__ = ["OBJECTS", "Circle", "Contour", "EdgePose", "Ellipse", "RoundedSquare", "object_named"]
+__all__ = [
+    "OBJECTS",
+    "Circle",
+    "Contour",
+    "EdgePose",
+    "Ellipse",
+    "RoundedSquare",
+    "object_named",
+    "outline",
+]
 
 
 class EdgePose(NamedTuple):
@@ -80,6 +90,13 @@ def _boundary(contour, fraction):
 
     low, _ = jax.lax.fori_loop(0, 40, bisect, (0.0, 4.0 * contour.perimeter_mm / jnp.pi))
     return tuple(centre + low * direction)
+
+
+def outline(contour: Contour, n_points: int = 181) -> np.ndarray:
+    """``n_points`` edge points of ``contour`` evenly spaced in polar angle, the first and the
+    last the same: ``[n_points, 2]`` mm, to draw the object with (one vmapped call)."""
+    x, y = jax.vmap(contour.boundary)(jnp.linspace(0.0, 1.0, n_points))
+    return np.stack([np.asarray(x), np.asarray(y)], axis=-1)
 
 
 class _SignedDistanceContour:

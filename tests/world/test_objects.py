@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from palpate.world import Circle, Ellipse, RoundedSquare, object_named
+from palpate.world.objects import outline
 
 SHAPES = [Circle(100.0, 50.0, 40.0), Ellipse(325.0, 150.0, 55.0, 30.0), RoundedSquare()]
 
@@ -32,17 +33,17 @@ def dense_outline(shape, n=20000):
         t = np.linspace(0, 2 * np.pi, n, endpoint=False)
         return np.stack([shape.centre_x_mm + shape.a_mm * np.cos(t),
                          shape.centre_y_mm + shape.b_mm * np.sin(t)], -1)  # fmt: skip
-    return np.array([[float(v) for v in shape.boundary(f)] for f in np.linspace(0, 1, 2000)])
+    return outline(shape, 2000)
 
 
 @pytest.mark.parametrize("shape", SHAPES[1:], ids=["ellipse", "rounded-square"])
 def test_signed_distance_is_the_distance_to_the_outline(shape):
     """Within the explored band of the edge, where the experiments use it."""
-    outline = dense_outline(shape)
+    edge = dense_outline(shape)
     rng = np.random.default_rng(0)
     for _ in range(25):
-        x, y = rng.uniform(-9, 9, 2) + np.asarray(outline[rng.integers(len(outline))])
-        expected = np.hypot(*(outline - [x, y]).T).min()
+        x, y = rng.uniform(-9, 9, 2) + edge[rng.integers(len(edge))]
+        expected = np.hypot(*(edge - [x, y]).T).min()
         assert abs(abs(float(shape.signed_distance(x, y))) - expected) < 0.05
 
 
@@ -59,9 +60,18 @@ def test_boundary_lies_on_the_edge_and_normals_point_out(shape):
 
 
 @pytest.mark.parametrize("shape", SHAPES, ids=["circle", "ellipse", "rounded-square"])
+def test_outline_is_the_boundary_at_even_fractions_and_closes(shape):
+    points = outline(shape, 13)
+    assert points.shape == (13, 2)
+    for fraction, point in zip(np.linspace(0, 1, 13), points, strict=True):
+        np.testing.assert_allclose(point, [float(v) for v in shape.boundary(fraction)], atol=1e-4)
+    np.testing.assert_allclose(points[0], points[-1], atol=1e-4)
+
+
+@pytest.mark.parametrize("shape", SHAPES, ids=["circle", "ellipse", "rounded-square"])
 def test_perimeter_matches_the_outline(shape):
-    outline = dense_outline(shape)
-    length = np.hypot(*np.diff(np.vstack([outline, outline[:1]]), axis=0).T).sum()
+    edge = dense_outline(shape)
+    length = np.hypot(*np.diff(np.vstack([edge, edge[:1]]), axis=0).T).sum()
     assert shape.perimeter_mm == pytest.approx(length, rel=2e-3)
 
 
