@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import jax
 import numpy as np
 from filter_throughput import BAND, numpy_shift
 
@@ -91,6 +92,7 @@ def main() -> None:
     numpy_taps = [numpy_runs(rng, table, b, Circle(), args.numpy_runs) for b in thresholds]
     numpy_s = (time.perf_counter() - start) * PROTOCOL_RUNS / args.numpy_runs
 
+    print(f"device: {jax.devices()[0].device_kind}")
     print(f"paper's protocol: {PROTOCOL_RUNS} runs x {len(thresholds)} thresholds x 72 "
           f"decisions (palpate timed on {args.runs} runs, NumPy on {args.numpy_runs}, "
           "extrapolated; compilation included)")  # fmt: skip

@@ -1,8 +1,15 @@
-"""Filter throughput and one-tap latency, side by side with a straightforward NumPy version.
+"""Filter throughput and one-tap latency, side by side with a vectorised NumPy version and with
+dynamax's `hmm_filter`.
 
 - throughput: `decide` on a batch of 10,000 posteriors over 1296 classes for 10 taps (moves
-  between taps, a threshold no episode reaches), in class-updates per second;
+  between taps, a threshold no episode reaches), in class-updates per second; beside NumPy;
+- throughput without moves (the sensor stays put), beside dynamax's `hmm_filter` with the
+  identity as its dense transition matrix: dynamax has no shift of the classes, and a dense
+  matrix per move (2592 x 2592 for every lane and tap) does not fit in memory at this batch;
 - latency: one tap's histogram log-likelihood over all classes, then the Bayes update.
+
+dynamax comes with the ``bench`` extra (``pip install -e '.[bench]'``); without it its column
+is left empty.
 
     python benchmarks/filter_throughput.py [--batch N] [--taps N]
 """
@@ -75,6 +82,20 @@ def numpy_tap(log_probs, low, width, tap):
     return joint - logsumexp(joint)
 
 
+def dynamax_filter(log_liks):
+    """dynamax's forward filter of every episode ``[batch, n_taps, n_classes]`` from a flat
+    prior, the sensor put (the identity as the transition); the filtered log posteriors, or
+    None without dynamax."""
+    try:
+        from dynamax.hidden_markov_model import hmm_filter
+    except ImportError:
+        return None
+    n = CLASSES.n_classes
+    flat, stay = jax.numpy.full(n, 1.0 / n), jax.numpy.eye(n)
+    episodes = jax.jit(jax.vmap(lambda ll: hmm_filter(flat, stay, ll).filtered_probs))
+    return lambda: episodes(log_liks)
+
+
 def timed(fn, repeat):
     fn()  # compile / warm up
     times = []
@@ -101,6 +122,9 @@ def main() -> None:
     subset = max(args.batch // 10, 1)
     numpy_s = timed(lambda: numpy_decide(np.asarray(prior), log_liks[:subset], 1.0,
                                          moves[:subset]), 1) * args.batch / subset  # fmt: skip
+    put_s = timed(lambda: decide(prior, log_liks, 1.0).log_posterior, 3)
+    dynamax = dynamax_filter(jax.numpy.asarray(log_liks[:subset]))
+    dynamax_s = None if dynamax is None else timed(dynamax, 1) * args.batch / subset
 
     train = datasets.default("train")
     likelihood = HistogramLikelihood()
@@ -115,11 +139,15 @@ def main() -> None:
     log_probs, low, width = (np.asarray(p, np.float64) for p in params)
     numpy_latency_s = timed(lambda: numpy_tap(log_probs, low, width, tap.astype(float)), 50)
 
-    print(f"{'measure':<52}{'palpate':>12}{'NumPy':>12}{'ratio':>8}")
+    print(f"device: {jax.devices()[0].device_kind}")
+    print(f"{'measure':<52}{'palpate':>12}{'NumPy':>12}{'ratio':>8}{'dynamax':>12}{'ratio':>8}")
     print(
         f"{'throughput, class-updates/s (decide, with moves)':<52}"
         f"{updates / palpate_s:>12.3g}{updates / numpy_s:>12.3g}{numpy_s / palpate_s:>8.1f}"
     )
+    peer = ("" if dynamax_s is None else
+            f"{'':>12}{'':>8}{updates / dynamax_s:>12.3g}{dynamax_s / put_s:>8.1f}")  # fmt: skip
+    print(f"{'throughput, class-updates/s (decide, no moves)':<52}{updates / put_s:>12.3g}{peer}")
     print(
         f"{'one tap: histogram likelihood + update, ms':<52}"
         f"{latency_s * 1e3:>12.3f}{numpy_latency_s * 1e3:>12.3f}"
@@ -127,7 +155,8 @@ def main() -> None:
     )
     print(
         f"(batch {args.batch} x {args.taps} taps x {CLASSES.n_classes} classes; NumPy "
-        f"throughput timed on {subset} episodes; aims: 1e9 class-updates/s, 1 ms a tap)"
+        f"and dynamax throughput timed on {subset} episodes; aims: 1e9 class-updates/s, 1 ms a "
+        "tap)"
     )
 
 

@@ -116,6 +116,7 @@ def main() -> None:
         assert picture.error is None, picture.error
     plain = straightforward(args.likelihood, params, min(args.decisions, 20), start)
 
+    print(f"device: {jax.devices()[0].device_kind}")
     print(f"{'last frame -> decision, ms (' + args.likelihood + ')':<44}"
           f"{'palpate':>10}{'+picture':>10}{'plain':>10}{'ratio':>8}")  # fmt: skip
     for label, stat in (("median", np.median), ("95th percentile", lambda x: np.percentile(x, 95))):

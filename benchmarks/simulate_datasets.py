@@ -71,6 +71,7 @@ def main() -> None:
         numpy_tap(FingertipParams(), rng, angle, offset)
     reference_s = (time.perf_counter() - start) / args.reference_taps * n_taps
 
+    print(f"device: {jax.devices()[0].device_kind}")
     print(f"both default datasets: {n_taps} taps of 100 samples x 12 taxels")
     print(f"{'implementation':<48}{'seconds':>10}{'taps/s':>12}")
     for name, seconds in (
