@@ -10,6 +10,7 @@ tracked positions), both timed on a subset and extrapolated to the protocol.
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import jax
@@ -101,6 +102,8 @@ def main() -> None:
     print(f"NumPy, active perception:       {numpy_s / 60:8.1f} min")
     print(f"ratio (active): {numpy_s / active_s:.1f}x; mean taps of a decision, palpate "
           f"{active_taps:.2f} / NumPy {np.mean(numpy_taps):.2f}")  # fmt: skip
+    peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
+    print(f"peak resident memory of this process: {peak_gb:.2f} GiB (at {args.runs} runs)")
 
 
 if __name__ == "__main__":
