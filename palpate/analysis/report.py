@@ -26,6 +26,7 @@ from palpate.analysis.figures import (
     plot_ppc,
 )
 from palpate.analysis.paper import lost_summary, next_to_paper
+from palpate.analysis.shifts import shift_summary
 from palpate.analysis.tradeoff import excess_error, taps_to_reach
 
 __all__ = ["BAYES_RUNS", "ReportWriter", "check_bayes_runs", "markdown_table", "write_report"]
@@ -152,6 +153,12 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
             note="A decision is lost when the sensor's last tap was off the explored band "
             "(more than 9 mm from the edge either way: `ClassSpace.off_band`).\n\n",
             index=False)  # fmt: skip
+    if results.sizes["decision"] >= 3:
+        w.table("shifts", "Angle shifts between consecutive decisions, perception's bias at each "
+                "orientation, and the forward model's Delta", shift_summary(results),
+                note="Shifts in angle classes, over every run's consecutive decisions "
+                "(`palpate.analysis.shifts.shift_summary`; docs/method.md, \"What Delta "
+                "learns\").\n\n", index=False)  # fmt: skip
 
     enough = results.sizes["run"] >= 3  # a paired comparison needs three runs
     if len(names) > 1 and not enough:
