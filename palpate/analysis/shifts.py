@@ -31,7 +31,7 @@ def shift_summary(results: xr.Dataset, classes: ClassSpace = ClassSpace()) -> pd
     - ``decided_mode``: the most common decided shift;
     - ``bias_sd``: the standard deviation, over the angle classes, of the mean signed class error
       of the decisions on the band at that true class: how far perception of one orientation
-      errs the same way in every run (the recorded test taps are the same in every run);
+      errs the same way in every run (a recorded test set serves every run the same taps);
     - ``delta_true``, ``delta_zero``: the fractions of the decisions with a prediction whose
       Delta is the true shift into them, or 0 (NaN for a strategy without predictions);
     - ``delta_last``: the fraction whose Delta is the decided shift between the two decisions
