@@ -225,6 +225,13 @@ class RigPlatform:
         return f"RigPlatform(axes={self.axes!r}, tapper={self.tapper!r}, sensor={self.sensor!r})"
 
 
+def _virtual_channel() -> str:
+    """A virtual bus's channel name of its own. It ends in a letter: python-can's log writers
+    read trailing digits as the channel's number (`can.util.channel2int`), and a hex id ending
+    in five of them overflowed the BLF writer's 16 bits and killed the bus's notifier."""
+    return f"palpate-{uuid.uuid4().hex}-sim"
+
+
 @contextlib.contextmanager
 def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed: int = 0,
                   skin: SkinId = SkinId(), listeners=(), timeout_s: float = 1.0,
@@ -235,7 +242,7 @@ def simulated_rig(key, *, start_mm, stimulus=None, fault_rate: float = 0.0, seed
     than the training collection's), its taps go out as CAN frames on a virtual bus of their
     own (``fault_rate`` and ``seed``: `PublishingTapper`), and a `CanFingertip` (``skin``,
     ``listeners``, ``timeout_s``) reads them back."""
-    channel = f"palpate-{uuid.uuid4().hex}"
+    channel = _virtual_channel()
     # the frames keep the fingertip's timestamps, which the decoder's gap rule reads, not the
     # moment the simulator's thread got to send them
     buses = [can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)

@@ -158,3 +158,13 @@ def test_the_publishing_tapper_keeps_the_fingertips_clock_from_tap_to_tap():
     assert stamps == sorted(stamps) and len(sent) == 2 * 2 * 105
     decoded = decode_frames(sent)
     assert len(decoded.samples) == 210 and sum(decoded.dropped.values()) == 0
+
+
+def test_the_simulated_rigs_channels_are_their_own_and_carry_no_channel_number():
+    # python-can's log writers read a channel's trailing digits as its number, and the BLF
+    # writer packs it in 16 bits: one id in ten ending in five digits killed a session's logging
+    from palpate.io.rig import _virtual_channel
+
+    channels = [_virtual_channel() for _ in range(2000)]
+    assert len(set(channels)) == len(channels)
+    assert all(can.util.channel2int(channel) is None for channel in channels)
