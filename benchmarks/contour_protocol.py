@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 import resource
+import tempfile
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -20,6 +22,7 @@ from filter_throughput import BAND, numpy_shift
 from palpate.exploration import PAPER_THRESHOLDS, DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
 from palpate.io import datasets
+from palpate.io.results import stream_results
 from palpate.models import ClassSpace, HistogramLikelihood
 from palpate.world import Circle
 
@@ -79,11 +82,13 @@ def main() -> None:
     scale = PROTOCOL_RUNS / args.runs
 
     def palpate(strategies):
-        start = time.perf_counter()
-        results = run_experiment(likelihood, params, environment, strategies=strategies,
-                                 thresholds=thresholds, n_runs=args.runs,
-                                 progress=False)  # fmt: skip
-        return (time.perf_counter() - start) * scale, float(results.taps.mean())
+        """As `palpate reproduce` runs them: the results streamed to a file."""
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            results = run_experiment(likelihood, params, environment, strategies=strategies,
+                                     thresholds=thresholds, n_runs=args.runs, progress=False,
+                                     store=stream_results(Path(out) / "results.nc"))  # fmt: skip
+            return (time.perf_counter() - start) * scale, float(results.taps.mean())
 
     three_s, _ = palpate(("active", "weighted_prior", "weighted_posterior"))
     active_s, active_taps = palpate(("active",))

@@ -427,7 +427,7 @@ def _reproduce_parser(commands) -> None:
         default=list(COMPARED_LIKELIHOODS),
         metavar="NAME",
         help=f"likelihoods compared in the report, by name or as module:Name "
-        f"({' '.join(COMPARED_LIKELIHOODS)}; none: skip)",
+        f"({' '.join(COMPARED_LIKELIHOODS)}; the option alone, with no names: skip)",
     )
     _add_bayes_argument(p)
     p.set_defaults(run=_reproduce)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import jax
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 import xarray as xr
 
@@ -196,7 +197,7 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
         "timings_s": dict(timings or {}) | {"report": round(time.perf_counter() - start, 1)},
         "files": w.files,
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2, default=str))
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2, default=_plain))
     header = (f"# Report: {', '.join(names)}\n\n{results.sizes['run']} runs x "
               f"{results.sizes['decision']} decisions at {results.sizes['threshold']} thresholds;"
               f" likelihood {results.attrs.get('likelihood', '?')}, environment "
@@ -205,6 +206,12 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     index = out / "index.md"
     index.write_text("\n".join([header, *w.sections]))
     return index
+
+
+def _plain(x):
+    """A value JSON lacks as one it has: a number read from a file (a NumPy scalar) as the
+    number, anything else as its text."""
+    return x.item() if isinstance(x, np.generic) else str(x)
 
 
 def _seed(key):

@@ -20,7 +20,7 @@ from palpate.exploration import (
 )
 from palpate.inference import check_thresholds
 from palpate.io import datasets
-from palpate.io.results import save_results
+from palpate.io.results import stream_results
 from palpate.models import ClassPrior, likelihood_named
 from palpate.models.params import load_prior
 from palpate.world import object_named
@@ -84,14 +84,15 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
              if environment == "simulated" else DatasetEnvironment(test))  # fmt: skip
     params = fitted.fit(train)
     lap("datasets_and_fit")
+    # streamed to the results file: the paper's 10,000 runs do not sit in memory whole
     results = run_experiment(
         fitted, params, world, strategies=strategies, thresholds=thresholds, n_runs=runs,
-        n_decisions=decisions, key=jax.random.PRNGKey(seed), contour=contour, progress=progress,
+        n_decisions=decisions, key=jax.random.PRNGKey(seed), contour=contour,
+        store=stream_results(out / "results.nc"), progress=progress,
+        attrs=dict(seed=seed, object=object, forward=forward, confidence=confidence,
+                   prior=described),
     )  # fmt: skip
     lap("experiment")
-    results.attrs.update(seed=seed, object=object, forward=forward, confidence=confidence,
-                         prior=described)  # fmt: skip
-    save_results(results, out / "results.nc")
     table = None
     if compared:
         table = compare_likelihoods(train, test, compared, progress=progress)

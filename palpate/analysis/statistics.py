@@ -56,6 +56,7 @@ PAPER_ALPHA = 0.001  # the paper's significance level
 PAPER_VALUES = ("angle_error_classes", "position_error_classes")  # `paper_observations`
 PAPER_RUNS_PER_THRESHOLD = 7  # 7 x 21 thresholds = 147 observations: docs/method.md
 NORMALITY_ALPHA = 0.05  # Shapiro-Wilk level below which paired differences are not normal
+BOOTSTRAP_BATCH_VALUES = 10**7  # resampled values held at once (80 MB): `paired_comparison`
 
 
 def tidy_errors(results: xr.Dataset, unit: str = "run", thresholds=None) -> pd.DataFrame:
@@ -356,8 +357,11 @@ def _paired(d: np.ndarray, level: float, n_resamples: int, rng) -> dict:
     if np.ptp(d) == 0:  # every run agrees: nothing to resample, no spread to test against
         p = 1.0 if d[0] == 0 else 0.0
         return {**row, "ci_low": float(d[0]), "ci_high": float(d[0]), "p": p, "test": "none"}
+    # in batches of BOOTSTRAP_BATCH_VALUES: 10,000 runs resampled (and BCa's jackknife) at once
+    # would take gigabytes; the batches draw the same resamples, so the interval is the same
     ci = stats.bootstrap((d,), np.mean, confidence_level=level, n_resamples=n_resamples,
-                         method="BCa", random_state=rng).confidence_interval  # fmt: skip
+                         batch=max(1, BOOTSTRAP_BATCH_VALUES // d.size), method="BCa",
+                         random_state=rng).confidence_interval  # fmt: skip
     if stats.shapiro(d).pvalue >= NORMALITY_ALPHA:
         test, p = "t", stats.ttest_1samp(d, 0.0).pvalue
     else:

@@ -17,7 +17,14 @@ from palpate.inference.evidence import check_thresholds
 from palpate.models.classes import ClassSpace
 from palpate.world.objects import Circle
 
-__all__ = ["PAPER_THRESHOLDS", "RESULT_DIMS", "RESULT_VARIABLES", "run_experiment", "usable_cores"]
+__all__ = [
+    "PAPER_THRESHOLDS",
+    "RESULT_DIMS",
+    "RESULT_VARIABLES",
+    "in_memory",
+    "run_experiment",
+    "usable_cores",
+]
 
 PAPER_THRESHOLDS = tuple(np.round(np.r_[np.arange(0.0, 0.951, 0.05), 0.99], 2))
 
@@ -47,6 +54,8 @@ def run_experiment(
     start_spread_mm: float = START_SPREAD_MM,
     n_lanes: int = 128,
     runs_per_call: int = 2000,
+    store=None,
+    attrs: dict | None = None,
     progress: bool = True,
 ) -> xr.Dataset:
     """Contour following with every strategy at every threshold, ``n_runs`` runs each.
@@ -70,6 +79,10 @@ def run_experiment(
             over the number of angle classes, one angle class of a circle).
         u_fix: the position class active perception seeks (default: the one holding the edge).
         start_spread_mm: each run starts within this distance of the edge, along its normal.
+        store: where the results go as each strategy's thresholds complete, ``store(template,
+            blocks)`` (see `in_memory`, the default); `palpate.io.results.stream_results` writes
+            them to a file instead, so that 10,000 runs (gigabytes) never sit in memory whole.
+        attrs: more attributes of the results (the settings of the command that ran them).
 
     Returns:
         dims ``(strategy, threshold, run, decision)``: ``angle_error_deg``,
@@ -100,34 +113,62 @@ def run_experiment(
     workers = usable_cores()
     n_calls = max(min(workers, len(jobs)), -(-len(jobs) // runs_per_call))
     per_call = -(-len(jobs) // n_calls)
-    shape = (len(strategies), len(thresholds), n_runs, n_decisions)
-    records = None
-    # one jitted call per share of the jobs, run by as many threads as cores: XLA keeps a
-    # call's lanes on one core, and a call releases the GIL, so the cores share the calls
-    with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
-              disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
-        for s, strategy in enumerate(strategies):
-            runs = _compiled_runs(
-                keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32), observe=observe,
-                n_runs=np.int32(per_call), strategy=strategy, contour=contour, classes=classes,
-                n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
-                start_spread_mm=start_spread_mm, n_lanes=n_lanes,
-            )  # fmt: skip
+    template = _template(keys, strategies, thresholds, n_decisions, likelihood, contour,
+                         environment, attrs)  # fmt: skip
 
-            def call(share, runs=runs):
-                padded = np.resize(share, (per_call, 2))  # one shape for every call
-                out = runs(keys[padded[:, 1]], thresholds[padded[:, 0]].astype(np.float32),
-                           observe=observe, n_runs=np.int32(len(share)))  # fmt: skip
-                bar.update(len(share))
-                return share, jax.tree.map(lambda x: np.asarray(x)[: len(share)], out)
+    def blocks():
+        """``(strategy, threshold, variables [run, decision])`` as each strategy's runs end: one
+        strategy's decisions in memory at a time."""
+        # one jitted call per share of the jobs, run by as many threads as cores: XLA keeps a
+        # call's lanes on one core, and a call releases the GIL, so the cores share the calls
+        with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
+                  disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
+            for s, strategy in enumerate(strategies):
+                runs = _compiled_runs(
+                    keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32),
+                    observe=observe, n_runs=np.int32(per_call), strategy=strategy,
+                    contour=contour, classes=classes, n_decisions=n_decisions,
+                    max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
+                    start_spread_mm=start_spread_mm, n_lanes=n_lanes,
+                )  # fmt: skip
 
-            for share, out in pool.map(call, [jobs[c::n_calls] for c in range(n_calls)]):
-                if records is None:
-                    records = jax.tree.map(lambda x: np.zeros(shape, x.dtype), out)
-                for field, value in zip(records, out, strict=True):
-                    field[s, share[:, 0], share[:, 1]] = value
-    return _to_dataset(records, keys, strategies, thresholds, classes, likelihood, contour,
-                       environment)  # fmt: skip
+                def call(share, runs=runs):
+                    padded = np.resize(share, (per_call, 2))  # one shape for every call
+                    out = runs(keys[padded[:, 1]], thresholds[padded[:, 0]].astype(np.float32),
+                               observe=observe, n_runs=np.int32(len(share)))  # fmt: skip
+                    bar.update(len(share))
+                    return share, jax.tree.map(lambda x: np.asarray(x)[: len(share)], out)
+
+                records = None
+                for share, out in pool.map(call, [jobs[c::n_calls] for c in range(n_calls)]):
+                    if records is None:
+                        records = jax.tree.map(
+                            lambda x: np.zeros((len(thresholds), n_runs, n_decisions), x.dtype),
+                            out,
+                        )  # fmt: skip
+                    for field, value in zip(records, out, strict=True):
+                        field[share[:, 0], share[:, 1]] = value
+                for h in range(len(thresholds)):
+                    yield s, h, _variables(jax.tree.map(lambda x, h=h: x[h], records), classes)
+
+    return (in_memory if store is None else store)(template, blocks())
+
+
+def in_memory(template: xr.Dataset, blocks) -> xr.Dataset:
+    """`run_experiment`'s default store: the results as arrays in memory.
+
+    Args:
+        template: the results' coordinates, ``run_key`` and attributes, no variables yet.
+        blocks: ``(strategy index, threshold index, {name: [run, decision] array})``, every
+            strategy and threshold once.
+    """
+    shape = tuple(template.sizes[dim] for dim in RESULT_DIMS)
+    data = {}
+    for s, h, variables in blocks:
+        for name, value in variables.items():
+            data.setdefault(name, np.zeros(shape, value.dtype))[s, h] = value
+    variables = {name: (RESULT_DIMS, value) for name, value in data.items()}
+    return xr.Dataset(variables | {"run_key": template.run_key}, template.coords, template.attrs)
 
 
 # the settings of `contour_runs` its program is compiled for; the observer is an argument: its
@@ -158,7 +199,8 @@ def _key_words(keys) -> np.ndarray:
     return np.asarray(keys, np.uint32)
 
 
-def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, environment):
+def _variables(r, classes: ClassSpace) -> dict[str, np.ndarray]:
+    """The results' variables (`RESULT_VARIABLES` but ``run_key``) of decision records ``r``."""
     angle_error, position_error = classes.class_errors(
         r.angle_class, r.position_class, r.true_angle_class, r.true_position_class
     )
@@ -180,15 +222,18 @@ def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, e
         "alpha": r.alpha,
         "prediction_correct": r.prediction_correct,
     }
-    data = {name: (RESULT_DIMS, np.asarray(value)) for name, value in variables.items()}
-    data["run_key"] = (("run", "key_word"), _key_words(keys))
+    return {name: np.asarray(value) for name, value in variables.items()}
+
+
+def _template(keys, strategies, thresholds, n_decisions, likelihood, contour, environment, attrs):
+    """The results without their variables: coordinates, ``run_key`` and attributes."""
     return xr.Dataset(
-        data,
+        {"run_key": (("run", "key_word"), _key_words(keys))},
         coords={
             "strategy": [s.name for s in strategies],
             "threshold": thresholds,
-            "run": np.arange(r.taps.shape[2]),
-            "decision": np.arange(r.taps.shape[3]),
+            "run": np.arange(len(keys)),
+            "decision": np.arange(n_decisions),
         },
         attrs={
             "likelihood": repr(likelihood),
@@ -196,6 +241,7 @@ def _to_dataset(r, keys, strategies, thresholds, classes, likelihood, contour, e
             "environment": type(environment).__name__,
             "pairing": "run i uses the key run_key[i] for every strategy and threshold (its "
             "start and its taps' noise), so errors are paired by run",
+            **(attrs or {}),
         },
     )
 

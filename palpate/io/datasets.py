@@ -60,15 +60,18 @@ def load(path: str | os.PathLike, classes: ClassSpace = ClassSpace()) -> xr.Data
     return ds
 
 
-def read_netcdf(path: str | os.PathLike, missing: str) -> xr.Dataset:
-    """The netCDF file at ``path``, read whole: FileNotFoundError (``missing``, formatted with
-    the path) where there is none, `DatasetError` where it is no netCDF/HDF5 file or keeps data
-    outside itself (`refuse_foreign_storage`)."""
+def read_netcdf(path: str | os.PathLike, missing: str, lazy: bool = False) -> xr.Dataset:
+    """The netCDF file at ``path``, read whole, or opened with each variable read from the file
+    whenever used (``lazy``: for files larger than memory should hold): FileNotFoundError
+    (``missing``, formatted with the path) where there is none, `DatasetError` where it is no
+    netCDF/HDF5 file or keeps data outside itself (`refuse_foreign_storage`)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(missing.format(path=path))
     try:
         refuse_foreign_storage(path)
+        if lazy:
+            return xr.open_dataset(path, engine="h5netcdf", cache=False)
         return xr.load_dataset(path, engine="h5netcdf")
     except OSError as error:
         raise DatasetError(f"{path} is not a netCDF/HDF5 file: {error}") from error

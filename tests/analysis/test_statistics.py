@@ -197,6 +197,18 @@ def test_paired_comparison_detects_a_shift_and_adjusts_over_thresholds():
     assert table.mean_difference.iloc[1] == pytest.approx(true_difference([1.6])[0], rel=0.2)
 
 
+def test_the_bootstrap_in_batches_gives_the_interval_of_one_batch(monkeypatch):
+    """Large results resample in batches (memory); the batches draw the same resamples."""
+    from palpate.analysis import statistics
+
+    results = paired_results(np.random.default_rng(2), [1.0, 1.3], 40, lost=0.05)
+    whole = paired_comparison(results, "angle_error_deg", "a", "b", n_resamples=500)
+    monkeypatch.setattr(statistics, "BOOTSTRAP_BATCH_VALUES", 40 * 7)  # batches of 7 resamples
+    pd.testing.assert_frame_equal(
+        paired_comparison(results, "angle_error_deg", "a", "b", n_resamples=500), whole
+    )
+
+
 def test_runs_are_paired_by_their_key():
     rng = np.random.default_rng(2)
     results = paired_results(rng, [1.2], 6)

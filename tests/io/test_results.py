@@ -4,15 +4,16 @@ import xarray as xr
 
 from palpate.exploration import run_experiment
 from palpate.exploration.experiment import RESULT_DIMS, RESULT_VARIABLES
-from palpate.io.results import load_results, save_results
+from palpate.io.results import load_results, save_results, stream_results
+
+SETTINGS = dict(strategies=("active", "weighted_prior"), thresholds=(0.99, 0.0), n_runs=3,
+                n_decisions=4, key=jax.random.PRNGKey(1), progress=False)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def results(fitted):
     likelihood, params, environment = fitted
-    return run_experiment(likelihood, params, environment, strategies=("active",),
-                          thresholds=(0.5,), n_runs=2, n_decisions=3,
-                          key=jax.random.PRNGKey(1), progress=False)  # fmt: skip
+    return run_experiment(likelihood, params, environment, **SETTINGS)
 
 
 def test_results_hold_the_variables_the_loader_checks(results):
@@ -45,3 +46,32 @@ def test_what_is_not_results_is_refused(results, tmp_path):
     (tmp_path / "garbage.nc").write_text("not netCDF")
     with pytest.raises(ValueError, match="garbage.nc is not a netCDF/HDF5 file"):
         load_results(tmp_path / "garbage.nc")
+
+
+def test_streamed_results_are_the_results_in_memory(fitted, results, tmp_path):
+    likelihood, params, environment = fitted
+    path = tmp_path / "streamed" / "results.nc"
+    streamed = run_experiment(likelihood, params, environment, store=stream_results(path),
+                              attrs={"seed": 7}, **SETTINGS)  # fmt: skip
+    assert streamed.attrs["seed"] == 7
+    xr.testing.assert_identical(streamed.drop_attrs(), results.drop_attrs())
+    # each block in its place: only the weighted prior adapts, and beta = 0 takes one tap
+    assert streamed.alpha.sel(strategy="active").isnull().all()
+    assert streamed.alpha.sel(strategy="weighted_prior", decision=3).notnull().all()
+    taps = streamed.taps.mean(("run", "decision"))
+    assert (taps.sel(threshold=0.0) == 1).all() and (taps.sel(threshold=0.99) > 1).all()
+    xr.testing.assert_identical(load_results(path), streamed)
+    assert not list(path.parent.glob(".*.part"))
+
+
+def test_a_stream_that_fails_leaves_no_results_file(results, tmp_path):
+    path = tmp_path / "results.nc"
+    template = results.drop_vars(list(RESULT_VARIABLES[:-1]))
+
+    def blocks():
+        yield 0, 0, {name: results[name].values[0, 0] for name in RESULT_VARIABLES[:-1]}
+        raise RuntimeError("the experiment died")
+
+    with pytest.raises(RuntimeError, match="died"):
+        stream_results(path)(template, blocks())
+    assert list(tmp_path.iterdir()) == []
