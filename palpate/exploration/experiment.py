@@ -166,7 +166,9 @@ def in_memory(template: xr.Dataset, blocks) -> xr.Dataset:
     data = {}
     for s, h, variables in blocks:
         for name, value in variables.items():
-            data.setdefault(name, np.zeros(shape, value.dtype))[s, h] = value
+            if name not in data:
+                data[name] = np.zeros(shape, value.dtype)
+            data[name][s, h] = value
     variables = {name: (RESULT_DIMS, value) for name, value in data.items()}
     return xr.Dataset(variables | {"run_key": template.run_key}, template.coords, template.attrs)
 
@@ -200,7 +202,9 @@ def _key_words(keys) -> np.ndarray:
 
 
 def _variables(r, classes: ClassSpace) -> dict[str, np.ndarray]:
-    """The results' variables (`RESULT_VARIABLES` but ``run_key``) of decision records ``r``."""
+    """The results' variables (`RESULT_VARIABLES` but ``run_key``) of decision records ``r``,
+    copies: a view would keep a strategy's whole buffer of records alive while a store holds
+    the last threshold's variables and the next strategy runs."""
     angle_error, position_error = classes.class_errors(
         r.angle_class, r.position_class, r.true_angle_class, r.true_position_class
     )
@@ -222,7 +226,7 @@ def _variables(r, classes: ClassSpace) -> dict[str, np.ndarray]:
         "alpha": r.alpha,
         "prediction_correct": r.prediction_correct,
     }
-    return {name: np.asarray(value) for name, value in variables.items()}
+    return {name: np.array(value) for name, value in variables.items()}
 
 
 def _template(keys, strategies, thresholds, n_decisions, likelihood, contour, environment, attrs):
