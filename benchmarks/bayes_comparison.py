@@ -1,0 +1,109 @@
+"""Where the time of the report's Bayesian comparison goes: one NUTS fit of
+`palpate.analysis.bayes.error_model` at the default report's shape, beside its own gradient.
+
+- the potential's value and gradient in one loop of steps (velocity Verlet), the bound a
+  sampler's step could reach, and the same steps in a loop nested in a loop, as numpyro's
+  samplers run them (a step inside the sampling loop and the tree's loop);
+- one fit as `palpate.analysis.bayes.fit` runs it (2 chains, 500 warmup and 500 draws): its
+  time, the leapfrog steps of warmup by window of 50 iterations and of sampling, and the time
+  a step takes.
+
+The data are run means drawn from the model itself, at the report's shape (21 thresholds x 100
+runs x 3 strategies) and at parameters like the default report's angle errors (6 deg, a
+concentration of 3, a twentieth of runs lost; ``--results FILE`` reads a results.nc instead).
+
+    python benchmarks/bayes_comparison.py [--results FILE] [--value angle_error_deg]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+from numpyro import handlers
+from numpyro.infer import MCMC, NUTS
+from numpyro.infer.hmc_util import euclidean_kinetic_energy, velocity_verlet
+from numpyro.infer.util import initialize_model
+
+from palpate.analysis import bayes
+from palpate.analysis.statistics import run_means
+from palpate.io.results import load_results
+
+SHAPE = (21, 100, 3)
+TRUTH = {"log_mean": np.log(6.0), "concentration": 3.0, "zero": 0.01, "lost": 0.05,
+         "lost_where": 0.5, "tau": 0.3}  # fmt: skip
+STEPS = 200  # Verlet steps a timing averages over
+
+
+def run_means_of(args) -> np.ndarray:
+    """``y [threshold, run, strategy]``: from ``args.results``, or drawn from the model."""
+    if args.results:
+        means = run_means(load_results(args.results), args.value, None)
+        return np.asarray(means.transpose("threshold", "run", "strategy").values, np.float32)
+    high, typical = bayes.highest_errors()[args.value], bayes.TYPICAL[args.value]
+    model = partial(bayes.error_model, shape=SHAPE, high=high, typical=typical)
+    t, _, s = SHAPE
+    truth = {k: jnp.full((t, 1, 1 if k == "tau" else s), v) for k, v in TRUTH.items()}
+    trace = handlers.trace(handlers.seed(handlers.condition(model, truth), 0)).get_trace()
+    return np.clip(np.asarray(trace["y"]["value"], np.float32), 0.0, high)
+
+
+def time_steps(potential, x, nested: bool) -> float:
+    """Seconds a Verlet step takes in one loop of `STEPS` (``nested``: 10 loops of 20)."""
+    init, update = velocity_verlet(potential, euclidean_kinetic_energy)
+    state, inverse_mass = init(x, jnp.zeros_like(x)), jnp.ones_like(x)
+
+    def steps(n, s):
+        return jax.lax.fori_loop(0, n, lambda _, s: update(1e-4, inverse_mass, s), s)
+
+    run = jax.jit(lambda s: jax.lax.fori_loop(0, 10, lambda _, s: steps(20, s), s)
+                  if nested else steps(STEPS, s))  # fmt: skip
+    jax.block_until_ready(run(state))
+    start = time.perf_counter()
+    jax.block_until_ready(run(state))
+    return (time.perf_counter() - start) / STEPS
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--results", help="a results.nc (default: run means drawn from the model)")
+    parser.add_argument("--value", default="angle_error_deg", choices=sorted(bayes.TYPICAL))
+    args = parser.parse_args()
+    print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()})")
+    y = jnp.asarray(run_means_of(args))
+    high, typical = bayes.highest_errors()[args.value], bayes.TYPICAL[args.value]
+    model = partial(bayes.error_model, shape=y.shape, high=high, typical=typical)
+    info = initialize_model(jax.random.PRNGKey(0), model, model_args=(y,))
+    x, unravel = ravel_pytree(info.param_info.z)
+    potential = lambda x: info.potential_fn(unravel(x))  # noqa: E731
+    one, nested = time_steps(potential, x, False), time_steps(potential, x, True)
+    print(f"y {tuple(y.shape)}, {x.size} unconstrained parameters")
+    print(f"a Verlet step: {one * 1e3:.2f} ms in one loop, {nested * 1e3:.2f} ms in a loop in "
+          f"a loop ({nested / one:.1f}x)")  # fmt: skip
+
+    mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=500, num_samples=500,
+                num_chains=2, chain_method="vectorized", progress_bar=False)  # fmt: skip
+    start = time.perf_counter()
+    mcmc.warmup(jax.random.PRNGKey(0), y, extra_fields=("num_steps",), collect_warmup=True)
+    warmup_steps = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).max(0)
+    warmup = time.perf_counter() - start
+    start = time.perf_counter()
+    mcmc.run(jax.random.PRNGKey(1), y, extra_fields=("num_steps",))
+    sample_steps = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).max(0)
+    sampling = time.perf_counter() - start
+    windows = warmup_steps.reshape(-1, 50).sum(1)
+    print(f"NUTS, 2 chains vectorised (a step: the longer chain's), {warmup + sampling:.0f} s:")
+    print(f"  warmup {warmup:.0f} s (compilation included), {warmup_steps.sum()} steps; by 50 "
+          f"iterations: {' '.join(str(int(w)) for w in windows)}")  # fmt: skip
+    print(f"  sampling {sampling:.0f} s (compilation included), {sample_steps.sum()} steps, "
+          f"{sampling / sample_steps.sum() * 1e3:.2f} ms a step, {sample_steps.mean():.0f} steps "
+          "an iteration")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
