@@ -9,8 +9,9 @@
   a step takes.
 
 The data are run means drawn from the model itself, at the report's shape (21 thresholds x 100
-runs x 3 strategies) and at parameters like the default report's angle errors (6 deg, a
-concentration of 3, a twentieth of runs lost; ``--results FILE`` reads a results.nc instead).
+runs x 3 strategies) and at parameters like the default report's angle errors (a Gamma mean of
+6 deg, a concentration of 3, a twentieth of runs lost; ``--results FILE`` reads a results.nc
+instead).
 
     python benchmarks/bayes_comparison.py [--results FILE] [--value angle_error_deg]
 """
