@@ -1,3 +1,5 @@
+import tracemalloc
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -202,11 +204,20 @@ def test_the_bootstrap_in_batches_gives_the_interval_of_one_batch(monkeypatch):
     from palpate.analysis import statistics
 
     results = paired_results(np.random.default_rng(2), [1.0, 1.3], 40, lost=0.05)
-    whole = paired_comparison(results, "angle_error_deg", "a", "b", n_resamples=500)
+
+    def compare():  # the table, and the most memory it held at once
+        tracemalloc.start()
+        try:
+            table = paired_comparison(results, "angle_error_deg", "a", "b", n_resamples=5000)
+            return table, tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    whole, whole_peak = compare()  # one batch: 5000 resamples of 40 runs, 1.6 MB a copy
     monkeypatch.setattr(statistics, "BOOTSTRAP_BATCH_VALUES", 40 * 7)  # batches of 7 resamples
-    pd.testing.assert_frame_equal(
-        paired_comparison(results, "angle_error_deg", "a", "b", n_resamples=500), whole
-    )
+    batched, batched_peak = compare()
+    pd.testing.assert_frame_equal(batched, whole)
+    assert batched_peak < whole_peak / 4
 
 
 def test_runs_are_paired_by_their_key():
