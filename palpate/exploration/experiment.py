@@ -116,38 +116,39 @@ def run_experiment(
     template = _template(keys, strategies, thresholds, n_decisions, likelihood, contour,
                          environment, attrs)  # fmt: skip
 
+    def strategy_records(strategy, pool, bar):
+        """A strategy's decision records, fields ``[threshold, run, decision]``: one jitted call
+        per share of the jobs, run by as many threads as cores (XLA keeps a call's lanes on one
+        core, and a call releases the GIL, so the cores share the calls)."""
+        runs = _compiled_runs(
+            keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32), observe=observe,
+            n_runs=np.int32(per_call), strategy=strategy, contour=contour, classes=classes,
+            n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
+            start_spread_mm=start_spread_mm, n_lanes=n_lanes,
+        )  # fmt: skip
+
+        def call(share):
+            padded = np.resize(share, (per_call, 2))  # one shape for every call
+            out = runs(keys[padded[:, 1]], thresholds[padded[:, 0]].astype(np.float32),
+                       observe=observe, n_runs=np.int32(len(share)))  # fmt: skip
+            bar.update(len(share))
+            return share, jax.tree.map(lambda x: np.asarray(x)[: len(share)], out)
+
+        records, shape = None, (len(thresholds), n_runs, n_decisions)
+        for share, out in pool.map(call, [jobs[c::n_calls] for c in range(n_calls)]):
+            if records is None:
+                records = jax.tree.map(lambda x: np.zeros(shape, x.dtype), out)
+            for field, value in zip(records, out, strict=True):
+                field[share[:, 0], share[:, 1]] = value
+        return records
+
     def blocks():
         """``(strategy, threshold, variables [run, decision])`` as each strategy's runs end: one
         strategy's decisions in memory at a time."""
-        # one jitted call per share of the jobs, run by as many threads as cores: XLA keeps a
-        # call's lanes on one core, and a call releases the GIL, so the cores share the calls
         with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
                   disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
             for s, strategy in enumerate(strategies):
-                runs = _compiled_runs(
-                    keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32),
-                    observe=observe, n_runs=np.int32(per_call), strategy=strategy,
-                    contour=contour, classes=classes, n_decisions=n_decisions,
-                    max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
-                    start_spread_mm=start_spread_mm, n_lanes=n_lanes,
-                )  # fmt: skip
-
-                def call(share, runs=runs):
-                    padded = np.resize(share, (per_call, 2))  # one shape for every call
-                    out = runs(keys[padded[:, 1]], thresholds[padded[:, 0]].astype(np.float32),
-                               observe=observe, n_runs=np.int32(len(share)))  # fmt: skip
-                    bar.update(len(share))
-                    return share, jax.tree.map(lambda x: np.asarray(x)[: len(share)], out)
-
-                records = None
-                for share, out in pool.map(call, [jobs[c::n_calls] for c in range(n_calls)]):
-                    if records is None:
-                        records = jax.tree.map(
-                            lambda x: np.zeros((len(thresholds), n_runs, n_decisions), x.dtype),
-                            out,
-                        )  # fmt: skip
-                    for field, value in zip(records, out, strict=True):
-                        field[share[:, 0], share[:, 1]] = value
+                records = strategy_records(strategy, pool, bar)
                 for h in range(len(thresholds)):
                     yield s, h, _variables(jax.tree.map(lambda x, h=h: x[h], records), classes)
 
