@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from palpate.adaptation import CONFIDENCES, FORWARD_MODELS, STRATEGIES
-from palpate.exploration import PAPER_THRESHOLDS
+from palpate.exploration import PAPER_THRESHOLDS, REPOSITION
 from palpate.models import LIKELIHOODS
 from palpate.world import OBJECTS
 
@@ -110,8 +110,9 @@ def _reproduce(args) -> None:
         prior=args.prior,
         strategies=[name for arg in args.strategies for name in arg.split(",") if name],
         thresholds=args.thresholds, runs=args.runs, decisions=args.decisions, object=args.object,
-        environment=args.environment, compare=args.compare_likelihoods, seed=args.seed,
-        bayes_runs=args.bayes_runs, command=_command(), progress=not args.quiet,
+        environment=args.environment, reposition=args.reposition,
+        compare=args.compare_likelihoods, seed=args.seed, bayes_runs=args.bayes_runs,
+        command=_command(), progress=not args.quiet,
     )  # fmt: skip
     _print_summary(results)
     print(f"wrote {index} and results.nc ({time.perf_counter() - start:.0f} s)")
@@ -420,6 +421,13 @@ def _reproduce_parser(commands) -> None:
         default=ENVIRONMENTS[0],
         choices=ENVIRONMENTS,
         help="recorded test taps (the paper's offline mode) or fresh ones",
+    )
+    p.add_argument(
+        "--reposition",
+        default="edge",
+        choices=sorted(REPOSITION),
+        help="the normal Eq. 10 moves the sensor along: the edge's (the paper's offline circle, "
+        "edge) or the perceived angle's (a rig's, perceived)",
     )
     p.add_argument(
         "--compare-likelihoods",

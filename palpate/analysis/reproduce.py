@@ -18,6 +18,7 @@ from palpate.exploration import (
     SimulatedEnvironment,
     run_experiment,
 )
+from palpate.exploration.lanes import check_reposition
 from palpate.inference import check_thresholds
 from palpate.io import datasets
 from palpate.io.results import stream_results
@@ -35,7 +36,8 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
               forward: str = "paper", confidence: str = "paper", prior=None,
               thresholds=PAPER_THRESHOLDS,
               runs: int = 100, decisions: int = 72, object: str = "circle",
-              environment: str = "dataset", compare=COMPARED_LIKELIHOODS, seed: int = 0,
+              environment: str = "dataset", reposition: str = "edge",
+              compare=COMPARED_LIKELIHOODS, seed: int = 0,
               bayes_runs: int = BAYES_RUNS, command: str | None = None,
               progress: bool = True):  # fmt: skip
     """Fit ``likelihood`` to the built-in training set, follow ``object`` with each strategy at
@@ -47,6 +49,7 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
             (`palpate.models.params.load_prior`), or None (flat, as in the paper).
         environment: ``dataset``, the test collection's recorded taps (the paper's offline mode),
             or ``simulated``, fresh taps from the test collection's session.
+        reposition: the normal Eq. 10 moves the sensor along (`palpate.exploration.REPOSITION`).
         bayes_runs: runs the report's Bayesian comparison reads (0: none).
         command: the command line, for the report's manifest.
 
@@ -69,6 +72,7 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
         raise ValueError(f"thresholds must differ, got {thresholds.tolist()}")
     if environment not in ENVIRONMENTS:
         raise ValueError(f"unknown environment {environment!r}; choose one of {ENVIRONMENTS}")
+    check_reposition(reposition)
     if not 0 <= seed < 2**32:
         raise ValueError(f"seed must be in [0, 2**32), got {seed}")
     check_bayes_runs(bayes_runs)
@@ -88,7 +92,7 @@ def reproduce(out, *, likelihood: str = "histogram", strategies=tuple(STRATEGIES
     results = run_experiment(
         fitted, params, world, strategies=strategies, thresholds=thresholds, n_runs=runs,
         n_decisions=decisions, key=jax.random.PRNGKey(seed), contour=contour,
-        store=stream_results(out / "results.nc"), progress=progress,
+        reposition=reposition, store=stream_results(out / "results.nc"), progress=progress,
         attrs=dict(seed=seed, object=object, forward=forward, confidence=confidence,
                    prior=described),
     )  # fmt: skip

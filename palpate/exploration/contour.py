@@ -3,7 +3,8 @@
 A run is a sequence of decisions from a random start near the edge, each driven through the
 kernel of `palpate.exploration.perception`: the strategy's prior, taps until the largest angle
 marginal exceeds the threshold (or ``max_taps``) with the sensor repositioned by ``u_fix - u_hat``
-position classes along the estimated edge normal between them (Eq. 9-10), and the strategy's
+position classes along an edge normal between them (Eq. 9-10: the edge's, or the perceived
+angle's; `palpate.exploration.lanes.REPOSITION`), and the strategy's
 conclusion. After a decision the sensor steps ``step_mm`` along the perceived edge's tangent
 (counter-clockwise). Pure and jittable: `contour_runs` runs many on lanes
 (`palpate.exploration.lanes`), `follow_contour` and `follow_edges` one.
@@ -43,7 +44,7 @@ __all__ = [
 ]
 
 
-START_SPREAD_MM = 4.434047577735392
+START_SPREAD_MM = 5.4702830573078245
 
 
 def start_position(key: PRNGKeyArray, contour: Contour, spread_mm: float = START_SPREAD_MM) -> XY:
@@ -76,7 +77,7 @@ def contour_runs(
     keys: PRNGKeyArray, thresholds: Float[ArrayLike, " n_jobs"], *, observe: Observe,
     strategy: Strategy, contour: Contour, classes: ClassSpace, n_decisions: int, max_taps: int,
     step_mm: float, u_fix: int, start_spread_mm: float = START_SPREAD_MM, n_lanes: int = 1,
-    n_runs: IntScalar | None = None
+    n_runs: IntScalar | None = None, reposition: str = "edge"
 ) -> DecisionRecord:  # fmt: skip
     """Runs of ``n_decisions`` decisions around ``contour``, run ``i`` at ``thresholds[i]`` with
     ``keys[i]`` (its start and every tap), on ``n_lanes`` lanes (`palpate.exploration.lanes`).
@@ -89,6 +90,7 @@ def contour_runs(
         contour: the object followed.
         u_fix: the position class active perception moves the sensor to.
         start_spread_mm: a run starts within this distance of the edge (`start_position`).
+        reposition: the normal Eq. 10 moves the sensor along (`lanes.REPOSITION`).
 
     Returns:
         a `DecisionRecord`, fields ``[n_jobs, n_decisions]``.
@@ -102,13 +104,14 @@ def contour_runs(
         pose_of=lambda _, xy: contour.edge_pose(xy[0], xy[1]),
         next_xy=lambda xy, angle, _: tangent_step(xy, angle, step_mm, classes),
         observe=observe, classes=classes, max_taps=max_taps, n_lanes=n_lanes,
+        reposition=reposition,
     )  # fmt: skip
 
 
 def follow_contour(
     key: PRNGKeyArray, threshold: Scalar, *, observe: Observe, strategy: Strategy,
     contour: Contour, classes: ClassSpace, n_decisions: int, max_taps: int, step_mm: float,
-    u_fix: int, start_spread_mm: float = START_SPREAD_MM
+    u_fix: int, start_spread_mm: float = START_SPREAD_MM, reposition: str = "edge"
 ) -> DecisionRecord:  # fmt: skip
     """One run of ``n_decisions`` decisions at one belief threshold.
 
@@ -120,11 +123,12 @@ def follow_contour(
         contour: the object followed.
         u_fix: the position class active perception moves the sensor to.
         start_spread_mm: the run starts within this distance of the edge (`start_position`).
+        reposition: the normal Eq. 10 moves the sensor along (`lanes.REPOSITION`).
     """
     records = contour_runs(
         key[None], jnp.asarray(threshold)[None], observe=observe, strategy=strategy,
         contour=contour, classes=classes, n_decisions=n_decisions, max_taps=max_taps,
-        step_mm=step_mm, u_fix=u_fix, start_spread_mm=start_spread_mm,
+        step_mm=step_mm, u_fix=u_fix, start_spread_mm=start_spread_mm, reposition=reposition,
     )  # fmt: skip
     return jax.tree.map(lambda x: x[0], records)
 
@@ -132,12 +136,13 @@ def follow_contour(
 def follow_edges(
     key: PRNGKeyArray, threshold: Scalar, angles_deg: Float[ArrayLike, " n_decisions"], *,
     observe: Observe, strategy: Strategy, classes: ClassSpace, max_taps: int, u_fix: int,
-    start_offset_mm: float = 0.0
+    start_offset_mm: float = 0.0, reposition: str = "edge"
 ) -> DecisionRecord:  # fmt: skip
     """Decisions on a sequence of straight edges, one per decision, whose normals point at
     ``angles_deg`` ``[n_decisions]``: a traversal with any angle sequence (a constant turn, random
     jumps), without the geometry of an object. Each edge passes through the origin; the sensor
-    starts ``start_offset_mm`` from the first and keeps its offset from one edge to the next.
+    starts ``start_offset_mm`` from the first and keeps its offset from one edge to the next;
+    ``reposition`` as in `contour_runs`.
     """
     angles_deg = jnp.asarray(angles_deg, jnp.float32)
 
@@ -154,5 +159,6 @@ def follow_edges(
         (start_offset_mm * unit(angles_deg[0]))[None], (angles_deg, jnp.roll(angles_deg, -1)), 1,
         kernel=active_perception(strategy, classes, u_fix=u_fix), pose_of=pose_of,
         next_xy=keep_offset, observe=observe, classes=classes, max_taps=max_taps, n_lanes=1,
+        reposition=reposition,
     )  # fmt: skip
     return jax.tree.map(lambda x: x[0], records)

@@ -13,6 +13,7 @@ from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
 from palpate.exploration.contour import START_SPREAD_MM, contour_runs, following_defaults
+from palpate.exploration.lanes import check_reposition
 from palpate.inference.evidence import check_thresholds
 from palpate.models.classes import ClassSpace
 from palpate.world.objects import Circle
@@ -52,6 +53,7 @@ def run_experiment(
     step_mm: float | None = None,
     u_fix: int | None = None,
     start_spread_mm: float = START_SPREAD_MM,
+    reposition: str = "edge",
     n_lanes: int = 128,
     runs_per_call: int = 2000,
     store=None,
@@ -79,6 +81,9 @@ def run_experiment(
             over the number of angle classes, one angle class of a circle).
         u_fix: the position class active perception seeks (default: the one holding the edge).
         start_spread_mm: each run starts within this distance of the edge, along its normal.
+        reposition: the normal Eq. 10 moves the sensor along between taps
+            (`palpate.exploration.lanes.REPOSITION`): the edge's (the paper's offline circle) or
+            the perceived angle's (a rig's).
         store: where the results go as each strategy's thresholds complete, ``store(template,
             blocks)`` (see `in_memory`, the default); `palpate.io.results.stream_results` writes
             them to a file instead, so that 10,000 runs (gigabytes) never sit in memory whole.
@@ -101,6 +106,7 @@ def run_experiment(
         raise ValueError(f"{', '.join(counts)} must be >= 1, got {list(counts.values())}")
     strategies = [strategy_named(s) if isinstance(s, str) else s for s in strategies]
     likelihood.check_params(params, classes)
+    check_reposition(reposition)
     key = jax.random.PRNGKey(0) if key is None else key
     step_mm, u_fix = following_defaults(contour, classes, step_mm, u_fix)
     observe = environment.observer(likelihood, params)
@@ -114,7 +120,7 @@ def run_experiment(
     n_calls = max(min(workers, len(jobs)), -(-len(jobs) // runs_per_call))
     per_call = -(-len(jobs) // n_calls)
     template = _template(keys, strategies, thresholds, n_decisions, likelihood, contour,
-                         environment, attrs)  # fmt: skip
+                         environment, {"reposition": reposition, **(attrs or {})})  # fmt: skip
 
     def strategy_records(strategy, pool, bar):
         """A strategy's decision records, fields ``[threshold, run, decision]``: one jitted call
@@ -124,7 +130,7 @@ def run_experiment(
             keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32), observe=observe,
             n_runs=np.int32(per_call), strategy=strategy, contour=contour, classes=classes,
             n_decisions=n_decisions, max_taps=max_taps, step_mm=step_mm, u_fix=u_fix,
-            start_spread_mm=start_spread_mm, n_lanes=n_lanes,
+            start_spread_mm=start_spread_mm, n_lanes=n_lanes, reposition=reposition,
         )  # fmt: skip
 
         def call(share):
@@ -178,7 +184,7 @@ def in_memory(template: xr.Dataset, blocks) -> xr.Dataset:
 # arrays (a dataset's table of log-likelihoods) as constants XLA would fold, compiled anew for
 # every likelihood's parameters
 _STATIC = ("strategy", "contour", "classes", "n_decisions", "max_taps", "step_mm", "u_fix",
-           "start_spread_mm", "n_lanes")  # fmt: skip
+           "start_spread_mm", "n_lanes", "reposition")  # fmt: skip
 _contour_runs = jax.jit(contour_runs, static_argnames=_STATIC)
 
 

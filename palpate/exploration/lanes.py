@@ -27,7 +27,21 @@ from palpate.models.classes import ClassSpace
 from palpate.types import XY, Array, Bool, Float, Int, IntScalar, PRNGKeyArray
 from palpate.world.objects import EdgePose
 
-__all__ = ["DecisionRecord", "run_lanes"]
+__all__ = ["REPOSITION", "DecisionRecord", "check_reposition", "run_lanes"]
+
+REPOSITION = {
+    "edge": "along the edge's normal where the sensor stands: Eq. 10's u = u + pi(u_hat) moves "
+    "the position alone, as on the paper's offline circle built from data",
+    "perceived": "along the perceived angle's normal, all a rig knows, so a wrong angle moves "
+    "the sensor along the edge too",
+}
+"""The normals active perception can move the sensor along between taps (Eq. 10)."""
+
+
+def check_reposition(reposition: str) -> None:
+    """ValueError unless ``reposition`` is one of `REPOSITION`."""
+    if reposition not in REPOSITION:
+        raise ValueError(f"reposition must be one of {sorted(REPOSITION)}, got {reposition!r}")
 
 
 class DecisionRecord(NamedTuple):
@@ -72,7 +86,8 @@ class _Lane(NamedTuple):
 
 def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: XY,
               targets: Any, n_runs: IntScalar, *, kernel: Perception, pose_of, next_xy, observe,
-              classes: ClassSpace, max_taps: int, n_lanes: int) -> DecisionRecord:  # fmt: skip
+              classes: ClassSpace, max_taps: int, n_lanes: int,
+              reposition: str = "edge") -> DecisionRecord:  # fmt: skip
     """Runs of decisions over ``targets``, one decision per target, on ``n_lanes`` lanes.
 
     Args:
@@ -84,10 +99,12 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
         pose_of: ``(target, xy) -> EdgePose``, the pose of a tap at ``xy``.
         next_xy: ``(xy, angle_class, target) -> xy``, where the next decision starts.
         observe: ``(key, angle_deg, offset_mm) -> log_lik [n_classes]``.
+        reposition: the normal Eq. 10 moves the sensor along (`REPOSITION`).
 
     Returns:
         a `DecisionRecord` of fields ``[n_jobs, n_decisions]`` (runs past ``n_runs`` zero).
     """
+    check_reposition(reposition)
     n_jobs = keys.shape[0]
     n_decisions = jax.tree.leaves(targets)[0].shape[0]
     batch = max(1, n_lanes // 4)  # lanes advanced together
@@ -105,7 +122,9 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
                                  lane.state.evidence.taps)  # fmt: skip
         pose = pose_of(target_of(lane.decision), lane.state.xy)
         log_lik = observe(key, pose.angle_deg, pose.offset_mm)
-        return lane._replace(state=kernel.tap(lane.state, log_lik, thresholds[job]), pose=pose)
+        normal_deg = pose.angle_deg if reposition == "edge" else None
+        return lane._replace(state=kernel.tap(lane.state, log_lik, thresholds[job], normal_deg),
+                             pose=pose)  # fmt: skip
 
     def conclude(lane: _Lane):
         strategy, (angle, position, adaptation) = kernel.conclude(lane.strategy, lane.state)

@@ -61,8 +61,10 @@ class Perception(NamedTuple):
         init: ``() -> strategy_state``, before a run's first decision.
         prior: ``(strategy_state, xy [2]) -> (PerceptionState, strategy_state)``: a decision
             starts at ``xy`` from the strategy's prior.
-        tap: ``(PerceptionState, log_lik [n_classes], threshold) -> PerceptionState``: one tap
-            taken at ``state.xy``, then the move to the next (none once the threshold is crossed).
+        tap: ``(PerceptionState, log_lik [n_classes], threshold, normal_deg=None) ->
+            PerceptionState``: one tap taken at ``state.xy``, then the move to the next (none once
+            the threshold is crossed) along ``normal_deg``, the edge's normal where a world knows
+            it, or (None) the perceived angle's, all a rig knows.
         conclude: ``(strategy_state, PerceptionState) -> (strategy_state, Conclusion)``.
     """
 
@@ -74,7 +76,7 @@ class Perception(NamedTuple):
 
 def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) -> Perception:
     """Active perception with ``strategy`` (a `palpate.adaptation.Strategy`), repositioning the
-    sensor towards position class ``u_fix`` along the estimated edge normal between taps."""
+    sensor towards position class ``u_fix`` along an edge normal between taps."""
 
     def init():
         return strategy.init(classes)
@@ -84,10 +86,12 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
         zero = jnp.zeros((), jnp.int32)
         return PerceptionState(evidence.init(log_prior, classes), zero, xy), strategy_state
 
-    def tap(state, log_lik, threshold):
+    def tap(state, log_lik, threshold, normal_deg=None):
         e = evidence.step(state.evidence, state.move, log_lik, threshold, classes)
         move = jnp.where(e.crossed, 0, u_fix - e.position)  # Eq. 10, past the band's ends too
-        xy = state.xy + move * classes.position_step_mm * unit(e.angle * classes.angle_step_deg)
+        if normal_deg is None:
+            normal_deg = e.angle * classes.angle_step_deg
+        xy = state.xy + move * classes.position_step_mm * unit(normal_deg)
         return PerceptionState(e, move, xy)
 
     def conclude(strategy_state, state):

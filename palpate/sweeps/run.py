@@ -50,7 +50,8 @@ def run_cell(fixed: dict, cell: dict) -> xr.Dataset:
         likelihood, likelihood.fit(train), world, strategies=[strategy],
         thresholds=settings["thresholds"], n_runs=settings["runs"],
         n_decisions=settings["decisions"], key=jax.random.PRNGKey(settings["seed"]),
-        contour=object_named(settings["object"]), max_taps=settings["max_taps"], progress=False,
+        contour=object_named(settings["object"]), max_taps=settings["max_taps"],
+        reposition=settings["reposition"], progress=False,
     ).isel(strategy=0, drop=True)  # fmt: skip
     results.attrs = {"cell": json.dumps(cell), "settings": json.dumps(settings)}
     return results.expand_dims({name: [value] for name, value in cell.items()})

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from palpate.adaptation import CONFIDENCES, FORWARD_MODELS, STRATEGIES
 from palpate.analysis.reproduce import ENVIRONMENTS
-from palpate.exploration import PAPER_THRESHOLDS
+from palpate.exploration import PAPER_THRESHOLDS, REPOSITION
 from palpate.inference import check_thresholds
 from palpate.models import likelihood_named
 from palpate.world import OBJECTS, FingertipParams
@@ -33,9 +33,10 @@ DEFAULTS = {
     "thresholds": list(PAPER_THRESHOLDS),
     "max_taps": 50,
     "environment": "dataset",
+    "reposition": "edge",
 }
 # what may be an axis: the choices of a cell, and every parameter of the simulated fingertip
-AXES = ("likelihood", "strategy", "forward", "confidence", "object", "seed",
+AXES = ("likelihood", "strategy", "forward", "confidence", "object", "seed", "reposition",
         *FingertipParams._fields)  # fmt: skip
 
 
@@ -81,7 +82,8 @@ def read_spec(path) -> Spec:
                              f"{sorted(DEFAULTS)} and the fingertip's parameters")  # fmt: skip
     for name, values in axes.items():
         if name not in AXES:
-            raise ValueError(f"{path}: unknown axis {name!r}; axes are {', '.join(AXES[:6])} "
+            named = ", ".join(AXES[: -len(FingertipParams._fields)])
+            raise ValueError(f"{path}: unknown axis {name!r}; axes are {named} "
                              "and the fingertip's parameters")  # fmt: skip
         if name in fixed:
             raise ValueError(f"{path}: {name!r} is both fixed in [sweep] and an axis")
@@ -100,7 +102,8 @@ def read_spec(path) -> Spec:
 def _check(path: Path, name: str, value) -> None:
     """ValueError unless ``value`` is a valid ``name``."""
     choices = {"strategy": STRATEGIES, "forward": FORWARD_MODELS, "confidence": CONFIDENCES,
-               "object": OBJECTS, "environment": ENVIRONMENTS}  # fmt: skip
+               "object": OBJECTS, "environment": ENVIRONMENTS,
+               "reposition": REPOSITION}  # fmt: skip
     counts = {"runs": 1, "decisions": 1, "max_taps": 1, "seed": 0}
 
     def refuse(wanted: str):

@@ -35,15 +35,17 @@ def run(key, threshold, observe=oracle, **kwargs):
     return _compiled(**settings)(key, threshold)
 
 
+@pytest.mark.parametrize("reposition", ["edge", "perceived"])
 @pytest.mark.parametrize("seed", range(5))
-def test_repositioning_moves_by_u_fix_minus_u_hat_along_the_normal(seed):
+def test_repositioning_moves_by_u_fix_minus_u_hat_along_the_normal(seed, reposition):
     key = jax.random.PRNGKey(seed)
     start = start_position(jax.random.split(key)[0], CIRCLE)
     first = CIRCLE.edge_pose(*start)
-    record = run(key, 1.0)  # never decides: tap, move, tap
+    record = run(key, 1.0, reposition=reposition)  # never decides: tap, move, tap
     moved = 9 - int(SPACE.position_class_of(first.offset_mm + SPACE.edge_mm))
-    # along the estimated normal: the oracle's MAP angle is the pose's angle class
-    normal = np.deg2rad(int(SPACE.angle_class_of(first.angle_deg)) * 5.0)
+    # along the edge's normal, or the perceived one: the oracle's MAP angle, the pose's class
+    normal = np.deg2rad(float(first.angle_deg) if reposition == "edge" else
+                        int(SPACE.angle_class_of(first.angle_deg)) * 5.0)  # fmt: skip
     unit = np.array([np.cos(normal), np.sin(normal)])
     second = CIRCLE.edge_pose(*(np.asarray(start) + moved * unit))
     assert int(record.taps[0]) == 2 and not bool(record.decided[0])
@@ -51,6 +53,9 @@ def test_repositioning_moves_by_u_fix_minus_u_hat_along_the_normal(seed):
     assert abs(float(second.offset_mm) - float(first.offset_mm) - moved) < 0.02
     assert int(record.true_position_class[0]) == 9  # the edge is under the sensor's centre
     assert float(record.true_angle_deg[0]) == pytest.approx(float(second.angle_deg), abs=1e-3)
+    if reposition == "edge":  # the position alone changes, as on the paper's offline circle
+        assert float(second.angle_deg) == pytest.approx(float(first.angle_deg), abs=1e-3)
+        assert float(second.offset_mm) - float(first.offset_mm) == pytest.approx(moved, abs=1e-3)
 
 
 def test_a_decision_steps_along_the_perceived_tangent():
@@ -144,6 +149,8 @@ def test_bad_experiment_input_is_refused(fitted):
         run_experiment(likelihood, params, environment, strategies=["lazy"], progress=False)
     with pytest.raises(ValueError, match="n_runs"):
         run_experiment(likelihood, params, environment, n_runs=0, progress=False)
+    with pytest.raises(ValueError, match="reposition must be one of"):
+        run_experiment(likelihood, params, environment, reposition="sideways", progress=False)
     wrong = type(params)(*(field[:36] for field in params))
     with pytest.raises(ValueError, match="fitted for 36 x 18"):
         run_experiment(likelihood, wrong, environment, progress=False)

@@ -34,8 +34,9 @@ def next_xy(xy, angle, _):
     return tangent_step(xy, angle, STEP_MM, SPACE)
 
 
-def plain_runs(kernel, keys, thresholds, starts, n_decisions, max_taps):
-    """Every run in turn, every decision in turn, every tap in turn."""
+def plain_runs(kernel, keys, thresholds, starts, n_decisions, max_taps, reposition="edge"):
+    """Every run in turn, every decision in turn, every tap in turn, moving along the edge's
+    normal or (``reposition="perceived"``) the perceived one."""
     prior, tap, conclude = (jax.jit(f) for f in (kernel.prior, kernel.tap, kernel.conclude))
     rows = []
     for key, threshold, xy in zip(keys, thresholds, starts, strict=True):
@@ -47,7 +48,9 @@ def plain_runs(kernel, keys, thresholds, starts, n_decisions, max_taps):
                 pose = pose_of(None, state.xy)
                 tap_key = jax.random.fold_in(jax.random.fold_in(key, decision),
                                              state.evidence.taps)  # fmt: skip
-                state = tap(state, observe(tap_key, pose.angle_deg, pose.offset_mm), threshold)
+                normal = pose.angle_deg if reposition == "edge" else None
+                state = tap(state, observe(tap_key, pose.angle_deg, pose.offset_mm), threshold,
+                            normal)  # fmt: skip
             strategy, (angle, position, adaptation) = conclude(strategy, state)
             true_angle = SPACE.angle_class_of(pose.angle_deg)
             records.append([
@@ -75,16 +78,19 @@ def jobs():
     return keys, jnp.asarray(THRESHOLDS), jnp.asarray(starts, jnp.float32)
 
 
-@pytest.mark.parametrize("strategy", ["active", "weighted_posterior"])
-def test_lanes_take_the_decisions_of_a_plain_loop(jobs, strategy):
+@pytest.mark.parametrize("strategy, reposition", [("active", "edge"), ("active", "perceived"),
+                                                  ("weighted_posterior", "edge")])  # fmt: skip
+def test_lanes_take_the_decisions_of_a_plain_loop(jobs, strategy, reposition):
     keys, thresholds, starts = jobs
     kernel = active_perception(strategy_named(strategy), SPACE, u_fix=3)
-    expected = plain_runs(kernel, keys, thresholds, starts, n_decisions=5, max_taps=12)
+    expected = plain_runs(kernel, keys, thresholds, starts, n_decisions=5, max_taps=12,
+                          reposition=reposition)  # fmt: skip
     assert len(np.unique(expected.taps)) > 4  # decisions of many lengths: lanes fall out of step
     for n_lanes in (1, 3, 8):
         got = jax.jit(lambda k, t, s, n_lanes=n_lanes: run_lanes(
             k, t, s, jnp.zeros(5), len(THRESHOLDS), kernel=kernel, pose_of=pose_of,
             next_xy=next_xy, observe=observe, classes=SPACE, max_taps=12, n_lanes=n_lanes,
+            reposition=reposition,
         ))(keys, thresholds, starts)  # fmt: skip
         for field, want, have in zip(DecisionRecord._fields, expected, got, strict=True):
             message = f"{field}, {n_lanes} lanes"

@@ -160,12 +160,15 @@ def test_a_bad_session_names_the_problem(tmp_path, corrupt, message):
 
 def test_train_and_test_are_two_sessions(default_pair):
     """Air taps of the two default collections differ per taxel by more than the noise within
-    one session: each collection has its own rest levels (and gains, and object placement)."""
-    train, test = (ds["taps"].values[:, -10:].astype(float) for ds in default_pair)  # in air
-    within = train.reshape(-1, 12).std(0)  # every air sample of one session: noise and jitter
-    between = np.abs(train.mean((0, 1, 2)) - test.mean((0, 1, 2)))
-    standard_error = within / np.sqrt(train[..., 0].size)
-    assert (between > 5 * standard_error).all()  # no taxel rests at the same level in both
-    sessions = [np.asarray(ds.attrs["session_rest_counts"]) for ds in default_pair]
-    np.testing.assert_allclose(train.mean((0, 1, 2)) - test.mean((0, 1, 2)),
-                               sessions[0] - sessions[1], atol=0.2)  # fmt: skip
+    one session: each collection has its own rest levels (and gains, and object placement).
+    A tap's samples share its rest level's drift, so the noise of a mean is that of tap means."""
+    # the band's last 1.4 mm, in air (tests/world/test_fingertip.py); a mean per tap
+    train, test = (ds["taps"].values[:, -7:].astype(float).mean(-2).reshape(-1, 12)
+                   for ds in default_pair)  # fmt: skip
+    between = train.mean(0) - test.mean(0)
+    se = np.sqrt(train.var(0, ddof=1) / len(train) + test.var(0, ddof=1) / len(test))
+    sessions = np.subtract(*(np.asarray(ds.attrs["session_rest_counts"]) for ds in default_pair))
+    assert ((between / se) ** 2).sum() > 100  # chi-square, 12 dof: p < 1e-15 for one session
+    np.testing.assert_array_less(np.abs(between - sessions), 4 * se)  # the sessions' draws
+    apart = np.abs(sessions) > 4 * se  # taxels whose two draws did not land close by chance
+    assert apart.sum() >= 6 and (np.abs(between[apart]) > 3 * se[apart]).all()

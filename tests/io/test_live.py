@@ -45,10 +45,10 @@ def test_the_live_loop_takes_the_decisions_of_the_simulated_experiment(fitted, n
     def observe(_, angle_deg, offset_mm):
         return likelihood.log_likelihood(params, environment.tap(TAP_KEY, angle_deg, offset_mm))
 
-    record = follow_contour(
+    record = follow_contour(  # a rig moves along the perceived normal: it knows no other
         key, np.float32(0.9), observe=observe, strategy=strategy, contour=contour,
         classes=environment.classes, n_decisions=8, max_taps=6, step_mm=perception.step_mm,
-        u_fix=perception.u_fix,
+        u_fix=perception.u_fix, reposition="perceived",
     )  # fmt: skip
     k_start, _ = jax.random.split(key)  # follow_contour's start
     start = np.asarray(start_position(k_start, contour), float)

@@ -82,7 +82,7 @@ def test_coupled_emissions_take_the_chunked_path_with_any_chunk(small_pair):
 
 def test_the_generic_fit_finds_each_classs_maximum_a_posteriori(small_pair):
     train, test = small_pair
-    likelihood = FittedNormal(fit_steps=1500)
+    likelihood = FittedNormal(fit_steps=3000)
     params = likelihood.fit(train, SMALL)
     values = train["taps"].values.astype(np.float64).reshape(4, 3, -1, 12)
     assert likelihood.class_grid(params) == (4, 3)

@@ -104,7 +104,9 @@ def read_spec_text(directory, text):
 
 @pytest.mark.parametrize(
     "text, says",
-    [("[axes]\nwidth = [1]", "unknown axis 'width'"),
+    [("[axes]\nwidth = [1]", "unknown axis 'width'; axes are likelihood, strategy, forward, "
+      "confidence, object, seed, reposition and the fingertip's parameters"),
+     ("[axes]\nreposition = ['edge', 'sideways']", "reposition must be one of"),
      ("[axes]\nseed = []", "axis 'seed' must be a non-empty list"),
      ("[axes]\nseed = [1, 1]", "names a value twice"),
      ("[axes]\nstrategy = ['active', 'greedy']", "strategy must be one of"),

@@ -107,7 +107,9 @@ def band():
 
 def test_air_taps_alike_whatever_the_step(band):
     means, offsets = band
-    air = means[:, offsets >= 7.0]  # the last 2 mm of the band
+    # the band's last 1.4 mm: the outermost taxels, 7.2 mm off the centre, reach over the edge
+    # until the tip's curvature lifts them above the calibrated press (1.9 mm)
+    air = means[:, offsets >= 7.4]
     noise = hold_mean(repeats(jax.random.PRNGKey(2), 30.0, 8.0)).std(0)
     # across steps, air taps vary no more than repeated taps at one pose do
     assert air.std(1).mean() < 1.2 * noise.mean()
