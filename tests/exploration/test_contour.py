@@ -189,6 +189,7 @@ def test_results_record_lost_decisions(fitted):
     likelihood, params, environment = fitted
     results = run_experiment(likelihood, params, environment, thresholds=[0.0], n_runs=4,
                              n_decisions=30, progress=False)  # fmt: skip
+    assert results.attrs["reposition"] == "edge"  # the default, recorded with the results
     displacement = results.true_offset_mm + SPACE.edge_mm
     expected = (displacement < 0) | (displacement > SPACE.band_mm)
     np.testing.assert_array_equal(results.lost, expected)

@@ -97,6 +97,11 @@ def test_same_key_same_tap_other_key_other_tap():
     assert a.shape == (100, 12) and a.dtype == np.uint8
 
 
+# in air: the band's last 1.4 mm (7 steps); the outermost taxels, 7.2 mm off the centre, reach
+# over the edge until the tip's curvature lifts them above the calibrated press (1.9 mm)
+AIR_MM = 7.55
+
+
 @pytest.fixture(scope="module")
 def band():
     """Hold means along the band for every orientation, ``[72, 90, 12]``, and the offsets."""
@@ -107,9 +112,7 @@ def band():
 
 def test_air_taps_alike_whatever_the_step(band):
     means, offsets = band
-    # the band's last 1.4 mm: the outermost taxels, 7.2 mm off the centre, reach over the edge
-    # until the tip's curvature lifts them above the calibrated press (1.9 mm)
-    air = means[:, offsets >= 7.4]
+    air = means[:, offsets >= AIR_MM]
     noise = hold_mean(repeats(jax.random.PRNGKey(2), 30.0, 8.0)).std(0)
     # across steps, air taps vary no more than repeated taps at one pose do
     assert air.std(1).mean() < 1.2 * noise.mean()
@@ -119,7 +122,7 @@ def test_air_taps_alike_whatever_the_step(band):
 def test_edge_taps_change_strongly_with_the_step(band):
     means, offsets = band
     edge = means[:, np.abs(offsets) <= 2.0]
-    air = means[:, offsets >= 7.0]
+    air = means[:, offsets >= AIR_MM]
     flat = means[:, offsets <= -7.0]
     assert edge.std(1).max(-1).min() > 15.0  # at every orientation some taxel changes a lot
     assert edge.std(1).mean() > 8 * air.std(1).mean()
