@@ -146,19 +146,20 @@ def test_report_refuses_what_is_not_results(tmp_path, capsys):
     assert "does not hold experiment results" in capsys.readouterr().err
 
 
-def test_reproduce_takes_strategies_with_commas_the_adaptation_modes_and_a_prior(
+def test_reproduce_takes_strategies_with_commas_the_adaptation_modes_a_prior_and_a_normal(
     default_pair, tmp_path
 ):
     out, prior = tmp_path / "report", tmp_path / "prior.npz"
     np.savez(prior, position_probs=np.full(18, 1 / 18))
     args = ["reproduce", "--runs", "1", "--decisions", "4", "--thresholds", "0.9",
             "--strategies", "active,weighted_posterior", "--forward", "paper", "--confidence",
-            "dbn", "--prior", str(prior), "--compare-likelihoods", "--out", str(out),
-            "--quiet"]  # fmt: skip
+            "dbn", "--prior", str(prior), "--reposition", "perceived", "--compare-likelihoods",
+            "--out", str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
     results = xr.load_dataset(out / "results.nc", engine="h5netcdf")
     assert list(results.strategy.values) == ["active", "weighted_posterior"]
     assert (results.attrs["forward"], results.attrs["confidence"]) == ("paper", "dbn")
+    assert results.attrs["reposition"] == "perceived"
     assert results.attrs["prior"] == str(prior)
     assert not (out / "fig7_weighted_prior.png").exists()
     assert (out / "fig8_weighted_posterior.png").exists()

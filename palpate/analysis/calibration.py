@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import xarray as xr
@@ -33,8 +34,10 @@ from palpate.analysis.paper import ANCHORS
 from palpate.analysis.report import markdown_table
 from palpate.exploration import DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
+from palpate.inference import map_estimate, update
 from palpate.io import datasets
-from palpate.models import HistogramLikelihood
+from palpate.models import ClassSpace, HistogramLikelihood
+from palpate.models.data import N_SAMPLES
 from palpate.world.fingertip import FingertipParams
 
 __all__ = [
@@ -48,11 +51,12 @@ __all__ = [
     "measure",
     "objective",
     "session_ablation",
+    "single_taps",
     "world",
     "write_calibration",
 ]
 
-CALIBRATION_THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 0.99)
+CALIBRATION_THRESHOLDS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 0.95, 0.99)
 
 
 class Free(NamedTuple):
@@ -78,7 +82,8 @@ FREE = (
     Free("placement_sd_mm", 0.005, 0.03, True, "XY placement per tap: the RCX's ~20 um"),
     Free("foam_spread_mm", 0.4, 1.2, False, "lateral spread of pressure in 2 mm of foam"),
     Free("press_s", 0.1, 0.3, False, "ramp of the press within the 2 s tap"),
-    Free("hold_s", 1.0, 1.5, False, "hold within the 2 s tap (rest and ramps take the rest)"),
+    Free("hold_s", 1.0, 1.2, False,
+         "hold: the 2 s tap less its 0.2 s rest and two of the longest ramps (ends at rest)"),
     Free("session_rest_sd_counts", 0.33, 1.5, False,
          "rest level between collections: at least the real trial-to-trial spread"),
     Free("session_gain_sd", 0.001, 0.02, True,
@@ -96,19 +101,19 @@ FREE = (
 # point chosen by hand in the sharp, single-mounting corner of the ranges). A fixed start makes
 # `calibrate` a deterministic function of its arguments, so its output is the defaults exactly.
 INITIAL = {
-    "noise_sd_counts": 0.4520100581010238,
-    "baseline_sd_counts": 0.3657235168246164,
-    "depth_mm": 1.7955038045443805,
-    "depth_sd_mm": 0.010368066592709347,
-    "placement_sd_mm": 0.011345431492106463,
-    "foam_spread_mm": 0.8553438720378715,
-    "press_s": 0.1,
-    "hold_s": 1.4851570391327704,
-    "session_rest_sd_counts": 0.4637236061488237,
-    "session_gain_sd": 0.002453533400314487,
-    "session_placement_sd_mm": 0.006017398631485355,
-    "pseudo_count": 1.0134428493419617e-08,
-    "start_spread_mm": 8.72397357968046,
+    "noise_sd_counts": 0.33525324372015897,
+    "baseline_sd_counts": 0.820371289215982,
+    "depth_mm": 1.8777816845104098,
+    "depth_sd_mm": 0.01379195155162924,
+    "placement_sd_mm": 0.009066120418167133,
+    "foam_spread_mm": 0.45528566986322405,
+    "press_s": 0.16937019769102335,
+    "hold_s": 1.1819021124392748,
+    "session_rest_sd_counts": 0.39862594826146963,
+    "session_gain_sd": 0.0015524365303371556,
+    "session_placement_sd_mm": 0.009113872912816757,
+    "pseudo_count": 1.0095022513127101e-10,
+    "start_spread_mm": 5.4702830573078245,
 }
 
 
@@ -161,19 +166,23 @@ def measure(values: dict, *, runs: int = 10, decisions: int = 72, seed: int = 0,
 
 def objective(curves: xr.Dataset, anchors=ANCHORS, max_capped: float = 0.05) -> float:
     """Distance of ``curves`` (from `measure`) to the anchors: the sum of squared log ratios,
-    plus (10 x the excess)^2 of any fraction capped over ``max_capped`` at beta <= 0.9, plus
-    (the rise in units of its standard error, beyond 2)^2 where an error rises with beta."""
+    plus (100 x the excess)^2 wherever the fraction capped at beta <= 0.9, two standard errors
+    up, is over ``max_capped``, plus (the rise in units of its standard error, beyond 1)^2
+    where an error rises with beta. The margins are the issue's criteria read on a sample of
+    runs: the bound must hold for a larger sample too, and a rise within one standard error is
+    Monte Carlo noise."""
     mean, se = curves.sel(stat="mean"), curves.sel(stat="se")
     total = 0.0
     for a in anchors:
         value = float(mean[a.value].sel(threshold=a.threshold, method="nearest"))
         total += math.log((value + a.floor) / (a.paper + a.floor)) ** 2
-    excess = np.maximum(mean.capped.sel(threshold=mean.threshold <= 0.9).values - max_capped, 0)
-    total += float(((10.0 * excess) ** 2).sum())
+    low = mean.threshold <= 0.9
+    upper = mean.capped.sel(threshold=low).values + 2.0 * se.capped.sel(threshold=low).values
+    total += float(((100.0 * np.maximum(upper - max_capped, 0.0)) ** 2).sum())
     for name in ("angle_error_deg", "position_error_mm"):
         rise = mean[name].diff("threshold").values
         spread = np.hypot(se[name].values[1:], se[name].values[:-1]) + 1e-9
-        total += float((np.maximum(rise / spread - 2.0, 0.0) ** 2).sum())
+        total += float((np.maximum(rise / spread - 1.0, 0.0) ** 2).sum())
     return total
 
 
@@ -285,6 +294,39 @@ def anchor_table(curves: xr.Dataset, anchors=ANCHORS) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def single_taps(values: dict, seed: int = 0) -> pd.DataFrame:
+    """What one tap says about the position in the world at ``values``: every tap of the test
+    session, from a flat prior, a row per true position class (0: deepest over the object).
+
+    Columns: ``bins`` (the bins a class's training histogram fills, mean over angles and
+    taxels); the mean errors in mm of Eq. 9's MAP (the position marginal's, which the sensor
+    moves by) and of the MAP class's position; ``deepest_share``, how often Eq. 9's MAP is one
+    of the two classes deepest over the object."""
+    likelihood, params, environment = world(values, seed)
+    classes = ClassSpace()
+    table = environment.log_likelihood_table(likelihood, params)  # [orientation, step, class]
+    flat = jnp.full(classes.n_classes, -math.log(classes.n_classes))
+    posterior, _ = update(flat, table)
+    _, marginal = map_estimate(posterior, classes)  # [orientation, step]
+    marginal = np.asarray(marginal)
+    joint = np.asarray(posterior.argmax(-1)) % classes.n_positions  # angle-major classes
+    true = np.arange(table.shape[1]) // classes.steps_per_position  # [step]
+    # the counts back from the posterior predictive (HistogramLikelihood.fit)
+    pseudo = likelihood.pseudo_count
+    total = classes.steps_per_position * N_SAMPLES + likelihood.n_bins * pseudo
+    filled = (np.exp(np.asarray(params.log_probs, float)) * total - pseudo > 0.5).sum(-1)
+    step_mm, n_positions = classes.position_step_mm, classes.n_positions
+    return pd.DataFrame({
+        "position_class": np.arange(n_positions),
+        "bins": filled.mean((0, 2)),
+        "marginal_error_mm": [step_mm * np.abs(marginal[:, true == k] - k).mean()
+                              for k in range(n_positions)],
+        "joint_error_mm": [step_mm * np.abs(joint[:, true == k] - k).mean()
+                           for k in range(n_positions)],
+        "deepest_share": [(marginal[:, true == k] < 2).mean() for k in range(n_positions)],
+    })  # fmt: skip
+
+
 SESSION_SPREADS = ("session_rest_sd_counts", "session_gain_sd", "session_placement_sd_mm")
 
 
@@ -314,7 +356,8 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
                       seed: int = 0, command: str | None = None) -> Path:  # fmt: skip
     """Write what `calibrate` found to ``out``: the tables (``parameters.csv``, ``anchors.csv``,
     ``history.csv``), the session ablation at the same Monte Carlo size (``sessions.csv``,
-    `session_ablation`), Figure ``calibration.png`` and ``index.md``. Returns its path."""
+    `session_ablation`), what one tap says about the position (``single_taps.csv``,
+    `single_taps`), Figure ``calibration.png`` and ``index.md``. Returns its path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name in ("parameters", "anchors", "history"):
@@ -322,6 +365,8 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
     ablation = session_ablation(found.values, runs=runs, decisions=decisions, seed=seed,
                                 measured=found.curves)  # fmt: skip
     ablation.to_csv(out / "sessions.csv", index=False)
+    taps = single_taps(found.values, seed=seed)
+    taps.to_csv(out / "single_taps.csv", index=False)
     plot_calibration(found.curves, ANCHORS).savefig(out / "calibration.png", dpi=110)
     index = out / "index.md"
     index.write_text(
@@ -332,6 +377,12 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
         "![calibration](calibration.png)\n\n## What the differences between sessions cost\n\n"
         "Active perception at the calibrated values, with each session spread set to zero in "
         "turn, and with train and test from one session:\n\n"
-        f"{markdown_table(ablation.round(3), index=False)}\n"
+        f"{markdown_table(ablation.round(3), index=False)}\n\n"
+        "## What one tap says about the position\n\nEvery tap of the test session from a flat "
+        "prior, by its true position class (0: deepest over the object): the bins a class's "
+        "histogram fills, the mean errors of Eq. 9's MAP (the position marginal's, which moves "
+        "the sensor) and of the MAP class's position, and how often Eq. 9's MAP is one of the "
+        "two deepest classes:\n\n"
+        f"{markdown_table(taps.round(3), index=False)}\n"
     )  # fmt: skip
     return index

@@ -44,7 +44,7 @@ __all__ = [
 ]
 
 
-START_SPREAD_MM = 5.4702830573078245
+START_SPREAD_MM = 5.422176811027932
 
 
 def start_position(key: PRNGKeyArray, contour: Contour, spread_mm: float = START_SPREAD_MM) -> XY:

@@ -53,7 +53,7 @@ class HistogramLikelihood(TapLikelihood):
 
     name = "histogram"
 
-    def __init__(self, n_bins: int = 100, pseudo_count: float = 1.0095022513127101e-10,
+    def __init__(self, n_bins: int = 100, pseudo_count: float = 1.4575862714261308e-10,
                  bin_range: str = "global", reduction: str = "mean"):  # fmt: skip
         super().__init__(reduction)
         if bin_range not in BIN_RANGES:

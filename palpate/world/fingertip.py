@@ -82,16 +82,16 @@ class FingertipParams(NamedTuple):
     gui_to_mm: float = 2.7 / 15.3
     taxel_radius_mm: float = 2.0
     tip_radius_mm: float = 16.0
-    foam_spread_mm: float = 0.45528566986322405
+    foam_spread_mm: float = 0.529465845627378
     quadrature_mm: float = 0.5
-    depth_mm: float = 1.8777816845104098
-    depth_sd_mm: float = 0.01379195155162924
-    placement_sd_mm: float = 0.009066120418167133
+    depth_mm: float = 1.8600564648052176
+    depth_sd_mm: float = 0.013312630124326121
+    placement_sd_mm: float = 0.009358675415839726
     rate_hz: float = 50.0
     n_samples: int = 100
     rest_s: float = 0.2
-    press_s: float = 0.16937019769102335
-    hold_s: float = 1.1819021124392748
+    press_s: float = 0.17291524163206182
+    hold_s: float = 1.1783570684982363
     onset_sd_s: float = 0.02
     full_scale_counts: float = 170.0
     saturation_mm: float = 0.6
@@ -101,11 +101,11 @@ class FingertipParams(NamedTuple):
     rest_counts: tuple[float, ...] = (
         244.0, 241.0, 243.0, 238.0, 245.0, 240.0, 244.0, 236.0, 242.0, 239.0, 244.0, 237.0,
     )  # fmt: skip
-    baseline_sd_counts: float = 0.820371289215982
-    noise_sd_counts: float = 0.33525324372015897
-    session_rest_sd_counts: float = 0.39862594826146963
-    session_gain_sd: float = 0.0015524365303371556
-    session_placement_sd_mm: float = 0.009113872912816757
+    baseline_sd_counts: float = 0.8219359676879363
+    noise_sd_counts: float = 0.3386210354641455
+    session_rest_sd_counts: float = 0.3643129741307348
+    session_gain_sd: float = 0.0016370988222834874
+    session_placement_sd_mm: float = 0.009562015520628601
 
     @property
     def n_taxels(self) -> int:

@@ -50,14 +50,16 @@ def bayesian_case():
     return results, compare_strategies(results, "angle_error_deg", key=jax.random.PRNGKey(2))
 
 
-def calibration_curves(angle, position, taps, capped=None, se=0.1,
+def calibration_curves(angle, position, taps, capped=None, se=0.1, capped_se=0.0,
                        thresholds=(0.0, 0.5, 0.9, 0.99)) -> xr.Dataset:  # fmt: skip
     """`palpate.analysis.calibration.measure`-shaped curves with the given means over
-    ``thresholds``, none lost, none ``capped`` unless given, and one standard error for all."""
+    ``thresholds``, none lost, none ``capped`` unless given, one standard error ``se`` for the
+    errors and taps and ``capped_se`` for the fraction capped."""
     n = len(thresholds)
     capped = np.zeros(n) if capped is None else capped
     mean = {"angle_error_deg": angle, "position_error_mm": position, "taps": taps,
             "capped": capped, "lost": np.zeros(n)}  # fmt: skip
-    data = {name: (("stat", "threshold"), np.stack([np.asarray(v, float), np.full(n, se)]))
+    ses = dict.fromkeys(mean, se) | {"capped": capped_se}
+    data = {name: (("stat", "threshold"), np.stack([np.asarray(v, float), np.full(n, ses[name])]))
             for name, v in mean.items()}  # fmt: skip
     return xr.Dataset(data, coords={"stat": ["mean", "se"], "threshold": list(thresholds)})

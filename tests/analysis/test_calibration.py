@@ -8,6 +8,10 @@ import xarray as xr
 
 from palpate.analysis import calibration
 from palpate.analysis.calibration import ANCHORS, FREE, anchor_table, objective
+from palpate.io import datasets
+from palpate.models import ClassSpace
+from palpate.models.likelihood import training_taps
+from palpate.world.fingertip import FingertipParams
 from tests.analysis.synthetic import calibration_curves as curves
 
 
@@ -27,14 +31,21 @@ def test_the_objective_is_the_squared_log_ratio_to_the_anchors():
 def test_the_objective_penalises_capped_decisions_and_rising_errors():
     base = dict(angle=[43, 20, 10, 5], position=[7.5, 2, 1, 0.18], taps=[1, 3, 4, 6])
     reference = objective(curves(**base))
-    # 15 % capped at beta = 0.9 is 10 points over the 5 % allowed: (10 x 0.10)^2 = 1
-    capped = objective(curves(**base, capped=[0, 0, 0.15, 0.6]))
-    assert capped - reference == pytest.approx(1.0)
+    # 15 % capped at beta = 0.9 with a s.e. of 1 %: 17 % two s.e. up, 12 points over the 5 %
+    # allowed, (100 x 0.12)^2; at beta = 0.99 any fraction goes
+    capped = objective(curves(**base, capped=[0, 0, 0.15, 0.6], capped_se=0.01))
+    assert capped - reference == pytest.approx(144.0)
+    # 4 % is under the bound, but not two s.e. up: 6 %, (100 x 0.01)^2
+    near = objective(curves(**base, capped=[0, 0, 0.04, 0.04], capped_se=0.01))
+    assert near - reference == pytest.approx(1.0)
     # angle error rising from 10 to 11 deg between 0.5 and 0.9: 1 deg over a combined s.e. of
-    # 0.1 * sqrt(2), 7.07 s.e., beyond the 2 allowed
+    # 0.1 * sqrt(2), 7.07 s.e., beyond the 1 allowed
     rising = objective(curves(**dict(base, angle=[43, 10, 11, 5])))
     flat = objective(curves(**dict(base, angle=[43, 10, 10, 5])))
-    assert rising - flat == pytest.approx((1 / (0.1 * math.sqrt(2)) - 2) ** 2, rel=1e-6)
+    assert rising - flat == pytest.approx((1 / (0.1 * math.sqrt(2)) - 1) ** 2, rel=1e-6)
+    # a rise within one s.e. is noise
+    within = objective(curves(**dict(base, angle=[43, 10, 10.1, 5])))
+    assert within == pytest.approx(flat)
 
 
 def test_the_unit_cube_maps_onto_the_ranges():
@@ -70,3 +81,29 @@ def test_anchor_table_reads_each_anchor_at_its_threshold():
     row = table[(table.threshold == 0.99) & (table.value == "angle_error_deg")].iloc[0]
     assert row.palpate == 6 and row.ratio == pytest.approx(1.2) and row.within_30pc
     assert table.within_30pc.all()  # 6 taps are within 30 % of both 5 and 8
+
+
+def test_single_taps_reads_eq9_and_the_map_class_from_one_tap():
+    values = calibration.defaults()
+    found = calibration.single_taps(values)
+    likelihood, params, environment = calibration.world(values)
+    classes = ClassSpace()
+    a, k, per = classes.n_angles, classes.n_positions, classes.steps_per_position
+    table = np.asarray(environment.log_likelihood_table(likelihood, params), float)
+    # brute force: from a flat prior the posterior is the likelihood normalised; Eq. 9 sums it
+    # over the angles, the MAP class is its largest joint entry
+    grid = np.exp(table - table.max(-1, keepdims=True)).reshape(a, k * per, a, k)
+    marginal, joint = grid.sum(-2).argmax(-1), grid.reshape(a, k * per, -1).argmax(-1) % k
+    true = np.arange(k * per) // per
+    for name, estimate in (("marginal_error_mm", marginal), ("joint_error_mm", joint)):
+        expected = [np.abs(estimate[:, true == c] - c).mean() for c in range(k)]
+        np.testing.assert_allclose(found[name], expected, atol=0.02)
+    np.testing.assert_allclose(found.deepest_share, [(marginal[:, true == c] < 2).mean()
+                                                     for c in range(k)], atol=0.01)  # fmt: skip
+    # the bins a class's 5 training taps fill, counted from the taps themselves
+    train = datasets.simulate("train", 0, params=FingertipParams()._replace(
+        **{f.name: values[f.name] for f in FREE if f.where == "fingertip"}))  # fmt: skip
+    bins = np.asarray(likelihood.observation(params, training_taps(train, classes)))
+    for c in (0, 9, 17):  # [angle, tap, sample, taxel] -> distinct bins per angle and taxel
+        filled = [[len(np.unique(bins[i, c, ..., t])) for t in range(12)] for i in range(a)]
+        assert found.bins[c] == pytest.approx(np.mean(filled))
