@@ -97,9 +97,10 @@ FREE = (
 )  # fmt: skip
 
 
-# Where the search starts: the result of earlier searches of the same ranges (the first from a
-# point chosen by hand in the sharp, single-mounting corner of the ranges). A fixed start makes
-# `calibrate` a deterministic function of its arguments, so its output is the defaults exactly.
+# Where the search starts: the result of earlier searches (the first from a point chosen by hand
+# in the sharp, single-mounting corner of the ranges; the last before the objective read beta =
+# 0.05 and 0.95 and asked its criteria with margins). A fixed start makes `calibrate` a
+# deterministic function of its arguments, so its output is the defaults exactly.
 INITIAL = {
     "noise_sd_counts": 0.33525324372015897,
     "baseline_sd_counts": 0.820371289215982,
