@@ -109,7 +109,7 @@ def test_reproduce_writes_the_whole_report(default_pair, comparison, monkeypatch
         assert figure in links and (out / figure).read_bytes()[:4] == b"\x89PNG"
     tables = ["table1", "table2", "table3", "table4", "paired_angle_error_deg", "blocked_anova",
               "likelihoods", "taps_to_reach", "loo_position_error_mm",
-              "bayes_angle_error_deg", "shifts"]  # fmt: skip
+              "bayes_angle_error_deg", "shifts", "lost"]  # fmt: skip
     for table in tables:
         assert f"{table}.csv" in links and (out / f"{table}.md").stat().st_size > 0
     for link in links:

@@ -74,13 +74,17 @@ def next_to_paper(results: xr.Dataset) -> pd.DataFrame:
 
 
 def lost_summary(results: xr.Dataset) -> pd.DataFrame:
-    """Per strategy and threshold: the fraction of decisions lost off the band (``lost``), and
-    the mean errors over all decisions (the paper's) beside those over decisions on the band."""
-    on = ~results.lost.astype(bool)
-    errors = ["angle_error_deg", "position_error_mm"]
-    table = xr.Dataset({"lost": results.lost.astype(float).mean(("run", "decision"))})
-    for name in errors:
-        table[name] = results[name].mean(("run", "decision"))
-        table[f"{name}_on_band"] = results[name].where(on).mean(("run", "decision"))
-    table["taps"] = results.taps.mean(("run", "decision"))
+    """Per strategy and threshold: the fractions of decisions lost off the band (``lost``) and
+    ended at ``max_taps`` below the threshold (``capped``), and the mean errors over all
+    decisions (the paper's) beside those over decisions on the band and over those that crossed
+    the threshold (``_decided``)."""
+    subsets = {"on_band": ~results.lost.astype(bool), "decided": results.decided.astype(bool)}
+    mean = ("run", "decision")
+    table = xr.Dataset({"lost": results.lost.astype(float).mean(mean),
+                        "capped": 1.0 - results.decided.astype(float).mean(mean)})  # fmt: skip
+    for name in ("angle_error_deg", "position_error_mm"):
+        table[name] = results[name].mean(mean)
+        for subset, keep in subsets.items():
+            table[f"{name}_{subset}"] = results[name].where(keep).mean(mean)
+    table["taps"] = results.taps.mean(mean)
     return table.to_dataframe().reset_index()

@@ -149,11 +149,12 @@ def write_report(results: xr.Dataset, out, *, contour=None, likelihoods: pd.Data
     w.text("## Next to the paper\n")
     w.table("paper", "The paper's Figures 5, 7 and 8 beside palpate's (mean over runs and "
             "decisions)", next_to_paper(results), index=False)  # fmt: skip
-    w.table("lost", "Decisions lost off the band, and errors over all decisions (the paper's) "
-            "and over those on the band", lost_summary(results),
+    w.table("lost", "Decisions lost off the band or capped, and errors over all decisions (the "
+            "paper's), over those on the band and over those that crossed the threshold",
+            lost_summary(results),
             note="A decision is lost when the sensor's last tap was off the explored band "
-            "(more than 9 mm from the edge either way: `ClassSpace.off_band`).\n\n",
-            index=False)  # fmt: skip
+            "(more than 9 mm from the edge either way: `ClassSpace.off_band`), capped when it "
+            "reached `max_taps` below the threshold.\n\n", index=False)  # fmt: skip
     if results.sizes["decision"] >= 3:
         w.table("shifts", "Angle shifts between consecutive decisions, perception's bias at each "
                 "orientation, and the forward model's Delta", shift_summary(results),
