@@ -101,8 +101,8 @@ def test_single_taps_reads_eq9_and_the_map_class_from_one_tap():
     np.testing.assert_allclose(found.deepest_share, [(marginal[:, true == c] < 2).mean()
                                                      for c in range(k)], atol=0.01)  # fmt: skip
     # the bins a class's 5 training taps fill, counted from the taps themselves
-    train = datasets.simulate("train", 0, params=FingertipParams()._replace(
-        **{f.name: values[f.name] for f in FREE if f.where == "fingertip"}))  # fmt: skip
+    fingertip = FingertipParams()._replace(**calibration._split(values)["fingertip"])
+    train = datasets.simulate("train", 0, params=fingertip)
     bins = np.asarray(likelihood.observation(params, training_taps(train, classes)))
     for c in (0, 9, 17):  # [angle, tap, sample, taxel] -> distinct bins per angle and taxel
         filled = [[len(np.unique(bins[i, c, ..., t])) for t in range(12)] for i in range(a)]
