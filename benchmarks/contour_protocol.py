@@ -2,7 +2,7 @@
 each of the three strategies, with the defaults' likelihood (the histogram) on the default
 datasets; beside it, active perception alone in palpate and in a vectorised NumPy
 implementation of the same procedure (the runs of a threshold in lockstep, the filter over the
-tracked positions), both timed on a subset and extrapolated to the protocol.
+classes where each decision began), both timed on a subset and extrapolated to the protocol.
 
     python benchmarks/contour_protocol.py [--runs N] [--numpy-runs N]
 """
@@ -17,7 +17,6 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from filter_throughput import BAND, numpy_shift
 
 from palpate.exploration import PAPER_THRESHOLDS, DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
@@ -33,17 +32,16 @@ PROTOCOL_RUNS = 10_000
 def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=50):
     """Active perception: ``n_runs`` runs at one threshold, their taps in lockstep; returns the
     mean taps of a decision."""
-    a, k, m = CLASSES.n_angles, CLASSES.n_positions, CLASSES.margin
+    a, k = CLASSES.n_angles, CLASSES.n_positions
     centre = np.array([circle.centre_x_mm, circle.centre_y_mm])
     start = rng.uniform(0, 2 * np.pi, n_runs)
     radius = circle.radius_mm + rng.uniform(-START_SPREAD_MM, START_SPREAD_MM, n_runs)
     xy = centre + radius[:, None] * np.stack([np.cos(start), np.sin(start)], -1)
     runs, total_taps = np.arange(n_runs), 0
     for _ in range(n_decisions):
-        belief = np.zeros((n_runs, a, CLASSES.n_tracked))
-        belief[:, :, m : m + k] = 1.0 / CLASSES.n_classes
+        belief = np.full((n_runs, a, k), 1.0 / CLASSES.n_classes)
         taps, done = np.zeros(n_runs, int), np.zeros(n_runs, bool)
-        move, angle_hat = np.zeros(n_runs, int), np.zeros(n_runs, int)
+        moved, angle_hat = np.zeros(n_runs, int), np.zeros(n_runs, int)
         while not done.all():
             d = xy - centre
             angle = np.round(np.degrees(np.arctan2(d[:, 1], d[:, 0])) / 5).astype(int) % a
@@ -51,16 +49,19 @@ def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=5
             nearest = np.round(np.clip(offset + 9.0, 0, 17.8) / 0.2).astype(int)
             recorded = np.clip(nearest - 1, 0, 87) + rng.integers(3, size=n_runs)
             log_lik = table[angle, recorded]
-            lik = np.exp(log_lik - log_lik.max(-1, keepdims=True)).reshape(-1, a, k)[:, :, BAND]
-            posterior = numpy_shift(belief, move) * lik
+            seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, None, :]
+            lik = np.take_along_axis(np.exp(log_lik - log_lik.max(-1, keepdims=True)).reshape(
+                -1, a, k), seen, -1)  # fmt: skip
+            posterior = belief * lik
             posterior /= posterior.sum((1, 2), keepdims=True)
             live = ~done
             belief[live], taps = posterior[live], taps + live
             angle_marginal = belief.sum(-1)
             angle_hat = np.where(live, angle_marginal.argmax(-1), angle_hat)
-            position_hat = belief.sum(1).argmax(-1) - m
+            position_hat = belief.sum(1).argmax(-1) + moved
             done |= (angle_marginal[runs, angle_hat] > threshold) | (taps >= max_taps)
             move = np.where(done, 0, 9 - position_hat)
+            moved = moved + move
             heading = np.radians(5.0 * angle_hat)
             xy = xy + move[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
         total_taps += taps.sum()

@@ -5,7 +5,7 @@ dynamax's `hmm_filter`.
   between taps, a threshold no episode reaches), in class-updates per second; beside NumPy;
 - throughput without moves (the sensor stays put), beside dynamax's `hmm_filter` with the
   identity as its dense transition matrix: dynamax has no shift of the classes, and a dense
-  matrix per move (2592 x 2592 for every lane and tap) does not fit in memory at this batch;
+  matrix per move (1296 x 1296 for every lane and tap) does not fit in memory at this batch;
 - latency: one tap's histogram log-likelihood over all classes, then the Bayes update.
 
 dynamax comes with the ``bench`` extra (``pip install -e '.[bench]'``); without it its column
@@ -28,49 +28,39 @@ from palpate.io import datasets
 from palpate.models import ClassSpace, HistogramLikelihood
 
 CLASSES = ClassSpace()
-# the band class each tracked position looks like
-BAND = np.clip(np.arange(CLASSES.n_tracked) - CLASSES.margin, 0, CLASSES.n_positions - 1)
 
 
-def numpy_shift(belief, move):
-    """The tracked beliefs ``[batch, n_angles, n_tracked]`` moved ``move [batch]`` positions,
-    piling up past the margin: a gather of rows, the piles from a cumulative sum."""
-    batch, _, n = belief.shape
-    rows = np.arange(batch)
-    source = np.arange(n) - move[:, None]  # [batch, n]
-    inside = (source >= 0) & (source < n)
-    moved = np.take_along_axis(belief, np.clip(source, 0, n - 1)[:, None, :], -1)
-    moved *= inside[:, None, :]
-    cumulative = np.cumsum(belief, -1)  # piles: all that lands on either end
-    low = cumulative[rows, :, np.clip(-move, 0, n - 1)]
-    high = cumulative[:, :, -1] - np.where(
-        (n - 2 - move >= 0)[:, None], cumulative[rows, :, np.clip(n - 2 - move, 0, n - 1)], 0.0
-    )
-    moved[:, :, 0] = np.where((move <= 0)[:, None], low, moved[:, :, 0])
-    moved[:, :, -1] = np.where((move >= 0)[:, None], high, moved[:, :, -1])
-    return moved
+def numpy_fold(belief, moved):
+    """Beliefs over the start classes ``[batch, n_angles, n_positions]`` of sensors moved
+    ``moved [batch]`` since, over the classes where they are now (past an end: the end's)."""
+    k = CLASSES.n_positions
+    now = np.clip(np.arange(k) + moved[:, None], 0, k - 1)  # [batch, start position]
+    folded = np.zeros_like(belief)
+    for j in range(k):  # a loop over 18 positions, each a vectorised scatter over the batch
+        np.add.at(folded, (np.arange(len(moved)), slice(None), now[:, j]), belief[:, :, j])
+    return folded
 
 
 def numpy_decide(log_prior, log_liks, threshold, moves):
-    """Tap by tap over the whole batch, vectorised, over the tracked positions (the band and a
-    margin past either end, as `palpate.inference` tracks them): shift (piling up past the
-    margin), Bayes update in probabilities, threshold on the angle marginal; the posterior
-    folded back onto the band's classes."""
+    """Tap by tap over the whole batch, vectorised, as `palpate.inference` does it: the belief
+    over the start classes, each tap's likelihood gathered where each class has moved to (past
+    an end: the end's), Bayes update in probabilities, threshold on the angle marginal; the
+    posterior folded onto the classes where the sensors are at the end."""
     batch, n_taps, _ = log_liks.shape
-    a, k, m = CLASSES.n_angles, CLASSES.n_positions, CLASSES.margin
-    belief = np.zeros((batch, a, CLASSES.n_tracked))
-    belief[:, :, m : m + k] = np.exp(log_prior).reshape(a, k)
+    a, k = CLASSES.n_angles, CLASSES.n_positions
+    belief = np.broadcast_to(np.exp(log_prior).reshape(a, k), (batch, a, k)).copy()
+    moved = np.zeros(batch, int)
     done = np.zeros(batch, bool)
     for t in range(n_taps):
-        posterior = numpy_shift(belief, moves[:, t]) * np.exp(log_liks[:, t].reshape(
-            batch, a, k)[:, :, BAND])  # fmt: skip
+        moved = np.where(done, moved, moved + moves[:, t])
+        seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, None, :]
+        posterior = belief * np.exp(np.take_along_axis(log_liks[:, t].reshape(batch, a, k),
+                                                       seen, -1))  # fmt: skip
         posterior /= posterior.sum((1, 2), keepdims=True)
         belief = np.where(done[:, None, None], belief, posterior)
         done |= belief.sum(-1).max(-1) > threshold
-    folded = np.zeros((batch, a, k))
-    np.add.at(folded, (slice(None), slice(None), BAND), belief)
     with np.errstate(divide="ignore"):
-        return np.log(folded.reshape(batch, -1))
+        return np.log(numpy_fold(belief, moved).reshape(batch, -1))
 
 
 def numpy_tap(log_probs, low, width, tap):

@@ -1,7 +1,5 @@
 """Array types in jaxtyping's notation, as dynamax writes them: each dim is named for what its
-axis is. ``*batch`` is any leading dims; ``n_tracked_classes`` is ``n_angles * n_tracked`` (a
-belief over the band and the positions tracked past its ends, `palpate.inference.extend_belief`).
-Annotations document; nothing checks them at run time."""
+axis is. ``*batch`` is any leading dims. Annotations document; nothing checks them at run time."""
 
 from collections.abc import Callable
 
@@ -20,7 +18,6 @@ __all__ = [
     "PRNGKeyArray",
     "Scalar",
     "Shaped",
-    "TrackedBelief",
     "UInt8",
     "XY",
 ]
@@ -30,7 +27,6 @@ IntScalar = Int[ArrayLike, ""]
 BoolScalar = Bool[ArrayLike, ""]
 LogBelief = Float[Array, "*batch n_classes"]
 """Normalised log-probabilities over the classes (or a tap's log-likelihood over them)."""
-TrackedBelief = Float[Array, "*batch n_tracked_classes"]
 XY = Float[ArrayLike, "2"]
 """A position on the table, mm."""
 Observe = Callable[

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from palpate.adaptation.strategies import Adaptation, Strategy
 from palpate.inference import evidence
 from palpate.inference.evidence import EvidenceState
-from palpate.inference.filtering import fold_belief, map_estimate
+from palpate.inference.filtering import map_estimate
 from palpate.models.classes import ClassSpace
 from palpate.types import XY, Array, Int, Scalar
 
@@ -84,7 +84,7 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
     def prior(strategy_state, xy):
         log_prior, strategy_state = strategy.prior(strategy_state, classes)
         zero = jnp.zeros((), jnp.int32)
-        return PerceptionState(evidence.init(log_prior, classes), zero, xy), strategy_state
+        return PerceptionState(evidence.init(log_prior), zero, xy), strategy_state
 
     def tap(state, log_lik, threshold, normal_deg=None):
         e = evidence.step(state.evidence, state.move, log_lik, threshold, classes)
@@ -95,7 +95,7 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
         return PerceptionState(e, move, xy)
 
     def conclude(strategy_state, state):
-        log_posterior = fold_belief(state.evidence.log_belief, classes)
+        log_posterior = evidence.posterior(state.evidence, classes)
         decision, strategy_state, adaptation = strategy.conclude(strategy_state, log_posterior,
                                                                  classes)  # fmt: skip
         return strategy_state, Conclusion(*map_estimate(decision, classes), adaptation)

@@ -9,13 +9,11 @@ from palpate.inference.evidence import (
 )
 from palpate.inference.filtering import (
     angle_marginal,
-    extend_belief,
     filter_step,
     fold_belief,
     log_angle_marginal,
     map_estimate,
     marginals,
-    shift_positions,
     update,
 )
 
@@ -25,13 +23,11 @@ __all__ = [
     "angle_marginal",
     "check_thresholds",
     "decide",
-    "extend_belief",
     "filter_step",
     "fold_belief",
     "log_angle_marginal",
     "map_estimate",
     "marginals",
-    "shift_positions",
     "tap_until",
     "update",
 ]

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from palpate.inference.filtering import extend_belief, filter_step, fold_belief, map_estimate
+from palpate.inference.filtering import filter_step, fold_belief, map_estimate
 from palpate.models.classes import ClassSpace
 from palpate.types import Array, ArrayLike, Bool, BoolScalar, Float, Int, IntScalar, Scalar
 
@@ -26,6 +26,7 @@ __all__ = [
     "check_thresholds",
     "decide",
     "init",
+    "posterior",
     "running",
     "step",
     "tap_until",
@@ -36,16 +37,17 @@ class EvidenceState(NamedTuple):
     """A decision in progress.
 
     Attributes:
-        log_belief, belief: the tracked belief (`palpate.inference.extend_belief`) as log and as
-            probabilities, ``[n_angles * n_tracked]``.
+        log_belief: the belief over the classes where the decision began, ``[n_classes]``
+            (`palpate.inference.filter_step`; `posterior` gives it where the sensor is now).
+        moved: position classes the sensor moved since the decision began; int32.
         taps: taps taken so far; crossed: whether the largest angle marginal exceeds the
             threshold (Eq. 8).
-        angle: the most probable angle class (Eq. 8-9); position: the most probable tracked
-            position, as a position class (below 0 or past the band where the belief is off it).
+        angle: the most probable angle class (Eq. 8-9); position: the most probable position
+            now, as a position class (below 0 or past the band where the belief is off it).
     """
 
-    log_belief: Float[Array, " n_tracked_classes"]
-    belief: Float[Array, " n_tracked_classes"]
+    log_belief: Float[Array, " n_classes"]
+    moved: Int[Array, ""]
     taps: Int[Array, ""]
     crossed: Bool[Array, ""]
     angle: Int[Array, ""]
@@ -63,11 +65,10 @@ def check_thresholds(thresholds: Float[ArrayLike, ...], ndim: int | None = None)
     return t
 
 
-def init(log_prior: Float[Array, " n_classes"], classes: ClassSpace) -> EvidenceState:
+def init(log_prior: Float[Array, " n_classes"]) -> EvidenceState:
     """A decision before its first tap, from ``log_prior`` ``[n_classes]``."""
-    log_belief, belief = extend_belief(log_prior, classes)
     zero = jnp.zeros((), jnp.int32)
-    return EvidenceState(log_belief, belief, zero, jnp.zeros((), bool), zero, zero)
+    return EvidenceState(jnp.asarray(log_prior), zero, zero, jnp.zeros((), bool), zero, zero)
 
 
 def step(state: EvidenceState, move: IntScalar, log_lik: Float[Array, " n_classes"],
@@ -75,13 +76,16 @@ def step(state: EvidenceState, move: IntScalar, log_lik: Float[Array, " n_classe
     """One tap: the sensor moved ``move`` position classes since the last tap (the filter's
     transition), then Bayes with the tap's ``log_lik`` ``[n_classes]`` and the decision rule
     (Eq. 8) at ``threshold``."""
-    log_belief, belief, position_probs, angle_probs = filter_step(
-        state.log_belief, state.belief, move, log_lik, classes
-    )
-    return EvidenceState(
-        log_belief, belief, state.taps + 1, angle_probs.max() > threshold,
-        jnp.argmax(angle_probs), jnp.argmax(position_probs) - classes.margin,
-    )  # fmt: skip
+    moved = state.moved + move
+    log_belief, position_probs, angle_probs = filter_step(state.log_belief, moved, log_lik,
+                                                          classes)  # fmt: skip
+    return EvidenceState(log_belief, moved, state.taps + 1, angle_probs.max() > threshold,
+                         jnp.argmax(angle_probs), jnp.argmax(position_probs) + moved)  # fmt: skip
+
+
+def posterior(state: EvidenceState, classes: ClassSpace) -> Float[Array, " n_classes"]:
+    """The decision's belief over the classes where the sensor is now (Eq. 1), normalised."""
+    return fold_belief(state.log_belief, state.moved, classes)
 
 
 def running(state: EvidenceState, max_taps: int) -> BoolScalar:
@@ -128,8 +132,8 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
             (one episode per threshold, in one call).
         max_taps: the cap on taps (default: all of ``log_liks``).
         moves: integer ``[..., n_taps]``; ``moves[..., t]`` position classes moved just before tap
-            ``t`` (see `palpate.inference.shift_positions`; the filter tracks positions past the
-            band's ends). None: the sensor stays put.
+            ``t``; a tap past either end of the band is the end's. None: the sensor stays
+            put.
         classes: the class space of the beliefs.
 
     Returns:
@@ -171,8 +175,8 @@ def _decide(log_prior, log_liks, threshold, moves, *, max_taps, classes):
         def tap(state):
             return step(state, moves[state.taps], log_liks[state.taps], threshold, classes)
 
-        state = tap_until(tap, init(log_prior, classes), max_taps=max_taps)
-        log_posterior = fold_belief(state.log_belief, classes)
+        state = tap_until(tap, init(log_prior), max_taps=max_taps)
+        log_posterior = posterior(state, classes)
         return Decision(state.taps, state.crossed, *map_estimate(log_posterior, classes),
                         log_posterior)  # fmt: skip
 

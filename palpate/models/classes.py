@@ -30,10 +30,6 @@ class ClassSpace(NamedTuple):
         steps_per_position: recorded displacement steps grouped into one position class.
         edge_mm: displacement at which the band crosses the object's edge; the band runs from
             the flat surface (displacement 0) across the edge to air.
-        margin: position classes the filter tracks past either end of the band. A sensor moved
-            past an end is still there (its taps look like the end's), and a move back brings it
-            only as far back as it went: tracking where it went keeps the belief where the
-            sensor is (`palpate.inference.extend_belief`).
     """
 
     n_angles: int = 72
@@ -41,16 +37,10 @@ class ClassSpace(NamedTuple):
     position_step_mm: float = 1.0
     steps_per_position: int = 5
     edge_mm: float = 9.0
-    margin: int = 9
 
     @property
     def n_classes(self) -> int:
         return self.n_angles * self.n_positions
-
-    @property
-    def n_tracked(self) -> int:
-        """Positions the filter tracks: the band and a margin past either end."""
-        return self.n_positions + 2 * self.margin
 
     @property
     def angle_step_deg(self) -> float:

@@ -12,8 +12,7 @@ from palpate.exploration.perception import active_perception
 from palpate.models import ClassSpace
 from palpate.world import Circle
 
-SPACE = ClassSpace(n_angles=8, n_positions=6, position_step_mm=3.0, steps_per_position=1,
-                   margin=3)  # fmt: skip
+SPACE = ClassSpace(n_angles=8, n_positions=6, position_step_mm=3.0, steps_per_position=1)
 CIRCLE = Circle()
 THRESHOLDS = np.array([0.0, 0.9, 0.5, 0.97, 0.3, 0.8, 0.6], np.float32)
 STEP_MM = CIRCLE.perimeter_mm / SPACE.n_angles

@@ -84,7 +84,7 @@ def test_the_steps_of_one_episode_are_decides():
     prior = random_belief(rng, classes=SMALL)
     log_liks = rng.normal(scale=1.5, size=(8, SMALL.n_classes)).astype(np.float32)
     moves = rng.integers(-2, 3, size=8)
-    state = evidence.init(jnp.asarray(prior), SMALL)
+    state = evidence.init(jnp.asarray(prior))
     while bool(evidence.running(state, max_taps=8)):
         state = evidence.step(state, moves[state.taps], log_liks[state.taps], 0.6, SMALL)
     got = decide(prior, log_liks, 0.6, moves=moves, classes=SMALL)
@@ -93,7 +93,7 @@ def test_the_steps_of_one_episode_are_decides():
     moves, log_liks = jnp.asarray(moves), jnp.asarray(log_liks)  # indexed by a traced tap
     again = evidence.tap_until(
         lambda s: evidence.step(s, moves[s.taps], log_liks[s.taps], 0.6, SMALL),
-        evidence.init(jnp.asarray(prior), SMALL), max_taps=8,
+        evidence.init(jnp.asarray(prior)), max_taps=8,
     )  # fmt: skip
     np.testing.assert_array_equal(again.log_belief, state.log_belief)
 

@@ -8,21 +8,12 @@ from scipy.special import logsumexp
 from palpate.inference import (
     angle_marginal,
     decide,
-    extend_belief,
     fold_belief,
     map_estimate,
     marginals,
-    shift_positions,
     update,
 )
-from tests.inference.brute_force import (
-    SMALL,
-    SPACE,
-    brute_force_fold,
-    brute_force_shift,
-    random_belief,
-    random_tracked,
-)
+from tests.inference.brute_force import SMALL, SPACE, brute_force_fold, random_belief
 
 
 def test_update_is_bayes_rule_normalised_by_the_evidence():
@@ -49,45 +40,35 @@ def test_marginals_and_map():
 
 
 @settings(max_examples=40, deadline=None)
-@given(move=st.integers(-40, 40), seed=st.integers(0, 2**16))
-def test_shift_matches_brute_force(move, seed):
-    belief = random_tracked(np.random.default_rng(seed))
-    shifted = np.exp(shift_positions(belief, move))
-    np.testing.assert_allclose(shifted, brute_force_shift(np.exp(belief), move, SPACE), atol=1e-6)
-    np.testing.assert_allclose(shifted.sum(), 1.0, rtol=1e-5)  # nothing is lost at the ends
+@given(moved=st.integers(-40, 40), seed=st.integers(0, 2**16))
+def test_fold_matches_brute_force(moved, seed):
+    belief = random_belief(np.random.default_rng(seed))
+    folded = np.exp(fold_belief(belief, moved))
+    np.testing.assert_allclose(folded, brute_force_fold(np.exp(belief), moved, SPACE), atol=1e-6)
+    np.testing.assert_allclose(folded.sum(), 1.0, rtol=1e-5)  # nothing is lost at the ends
+    if moved == 0:
+        np.testing.assert_allclose(folded, np.exp(belief), atol=1e-6)
 
 
-def test_shift_is_batched_over_moves():
+def test_fold_is_batched_over_moves():
     rng = np.random.default_rng(2)
-    belief, moves = random_tracked(rng, (4,), SMALL), np.array([-5, -1, 0, 3])
-    shifted = np.exp(shift_positions(belief, moves, SMALL))
-    for i, m in enumerate(moves):
-        np.testing.assert_allclose(shifted[i], brute_force_shift(np.exp(belief[i]), m, SMALL),
+    belief, moved = random_belief(rng, (4,), SMALL), np.array([-5, -1, 0, 3])
+    folded = np.exp(fold_belief(belief, moved, SMALL))
+    for i, m in enumerate(moved):
+        np.testing.assert_allclose(folded[i], brute_force_fold(np.exp(belief[i]), m, SMALL),
                                    atol=1e-6)  # fmt: skip
-
-
-@settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 2**16))
-def test_extend_then_fold_is_the_identity(seed):
-    belief = random_belief(np.random.default_rng(seed), (3,))
-    tracked, probs = extend_belief(belief)
-    np.testing.assert_allclose(np.exp(tracked), probs, atol=1e-7)
-    np.testing.assert_allclose(np.exp(fold_belief(tracked)), np.exp(belief), atol=1e-6)
-    spread = random_tracked(np.random.default_rng(seed))  # mass past the ends too
-    np.testing.assert_allclose(np.exp(fold_belief(spread)),
-                               brute_force_fold(np.exp(spread), SPACE), atol=1e-6)  # fmt: skip
 
 
 def test_a_sensor_moved_off_the_band_and_back_is_where_the_filter_says():
     """Tap 1 at the initial position, a move, tap 2, a move back, tap 3: the filter agrees with a
     filter over the initial class that knows where each tap was (seen as the band's end past
-    it), for moves past either end within the margin; the end's class alone (the band clamped at
-    every move) would put the sensor back too far."""
+    it), however far past either end; the end's class alone (the band clamped at every move)
+    would put the sensor back too far."""
     rng = np.random.default_rng(3)
     k = SPACE.n_positions
     prior = np.full(SPACE.n_classes, -np.log(SPACE.n_classes), np.float32)
     log_liks = rng.normal(scale=2.0, size=(3, SPACE.n_classes)).astype(np.float32)
-    for there, back in ((-9, 4), (-3, 3), (0, 0), (2, -5), (9, -9)):
+    for there, back in ((-30, 25), (-9, 4), (-3, 3), (0, 0), (2, -5), (9, -9), (40, -41)):
         filtered = decide(prior, log_liks, 1.0, moves=np.array([0, there, back])).log_posterior
         start = np.arange(k)
         seen = [start, np.clip(start + there, 0, k - 1), np.clip(start + there + back, 0, k - 1)]
