@@ -4,7 +4,7 @@ datasets; beside it, active perception alone in palpate and in a vectorised NumP
 implementation of the same procedure (the runs of a threshold in lockstep, the filter over the
 classes where each decision began), both timed on a subset and extrapolated to the protocol.
 
-    python benchmarks/contour_protocol.py [--runs N] [--numpy-runs N]
+    python benchmarks/contour_protocol.py [--runs SMALL LARGE] [--numpy-runs N]
 """
 
 from __future__ import annotations
@@ -72,7 +72,9 @@ def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=5
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=100, help="runs timed in palpate")
+    parser.add_argument("--runs", type=int, nargs=2, default=(100, 1000),
+                        metavar=("SMALL", "LARGE"),
+                        help="the two numbers of runs palpate is timed on")  # fmt: skip
     parser.add_argument("--numpy-runs", type=int, default=20, help="runs timed in NumPy")
     args = parser.parse_args()
     train, test = (datasets.default(split) for split in datasets.SPLITS)
@@ -80,19 +82,26 @@ def main() -> None:
     params = likelihood.fit(train)
     environment = DatasetEnvironment(test)
     thresholds = np.asarray(PAPER_THRESHOLDS)
-    scale = PROTOCOL_RUNS / args.runs
 
-    def palpate(strategies):
-        """As `palpate reproduce` runs them: the results streamed to a file."""
+    def palpate(strategies, n_runs):
+        """As `palpate reproduce` runs them, the results streamed to a file: seconds (each size
+        compiles its own programs, as a reproduction does) and mean taps."""
         with tempfile.TemporaryDirectory() as out:
             start = time.perf_counter()
             results = run_experiment(likelihood, params, environment, strategies=strategies,
-                                     thresholds=thresholds, n_runs=args.runs, progress=False,
+                                     thresholds=thresholds, n_runs=n_runs, progress=False,
                                      store=stream_results(Path(out) / "results.nc"))  # fmt: skip
-            return (time.perf_counter() - start) * scale, float(results.taps.mean())
+            return time.perf_counter() - start, float(results.taps.mean())
 
-    three_s, _ = palpate(("active", "weighted_prior", "weighted_posterior"))
-    active_s, active_taps = palpate(("active",))
+    def protocol(strategies):
+        """Seconds at each of the two sizes, and the protocol's, extrapolated on the line
+        through them (a fixed cost, compilation and the likelihood table, and a cost a run)."""
+        (small_s, _), (large_s, taps) = (palpate(strategies, n) for n in args.runs)
+        per_run = (large_s - small_s) / (args.runs[1] - args.runs[0])
+        return small_s, large_s, large_s + per_run * (PROTOCOL_RUNS - args.runs[1]), taps
+
+    three = protocol(("active", "weighted_prior", "weighted_posterior"))
+    active = protocol(("active",))
     table = np.asarray(environment.log_likelihood_table(likelihood, params))
     rng = np.random.default_rng(0)
     start = time.perf_counter()
@@ -101,15 +110,18 @@ def main() -> None:
 
     print(f"device: {jax.devices()[0].device_kind}")
     print(f"paper's protocol: {PROTOCOL_RUNS} runs x {len(thresholds)} thresholds x 72 "
-          f"decisions (palpate timed on {args.runs} runs, NumPy on {args.numpy_runs}, "
-          "extrapolated; compilation included)")  # fmt: skip
-    print(f"palpate, three strategies:      {three_s / 60:8.1f} min")
-    print(f"palpate, active perception:     {active_s / 60:8.1f} min")
-    print(f"NumPy, active perception:       {numpy_s / 60:8.1f} min")
-    print(f"ratio (active): {numpy_s / active_s:.1f}x; mean taps of a decision, palpate "
-          f"{active_taps:.2f} / NumPy {np.mean(numpy_taps):.2f}")  # fmt: skip
+          f"decisions; palpate timed on {args.runs[0]} and {args.runs[1]} runs and extrapolated "
+          f"on the line through them (compilation once), NumPy on {args.numpy_runs} runs, "
+          "scaled")  # fmt: skip
+    for name, (small_s, large_s, protocol_s, _) in (("three strategies", three),
+                                                   ("active perception", active)):  # fmt: skip
+        print(f"palpate, {name + ':':<20} {protocol_s / 60:8.1f} min   (timed: {small_s:.1f} s "
+              f"at {args.runs[0]} runs, {large_s:.1f} s at {args.runs[1]})")  # fmt: skip
+    print(f"NumPy, active perception:     {numpy_s / 60:8.1f} min")
+    print(f"ratio (active): {numpy_s / active[2]:.1f}x; mean taps of a decision, palpate "
+          f"{active[3]:.2f} / NumPy {np.mean(numpy_taps):.2f}")  # fmt: skip
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
-    print(f"peak resident memory of this process: {peak_gb:.2f} GiB (at {args.runs} runs)")
+    print(f"peak resident memory of this process: {peak_gb:.2f} GiB (at {args.runs[1]} runs)")
 
 
 if __name__ == "__main__":

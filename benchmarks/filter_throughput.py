@@ -108,11 +108,13 @@ def main() -> None:
     prior = CLASSES.log_prior()
     updates = args.batch * args.taps * CLASSES.n_classes
 
-    palpate_s = timed(lambda: decide(prior, log_liks, 1.0, moves=moves).log_posterior, 3)
+    # on the device once, as a caller holding JAX arrays has them (not copied at every call)
+    device_liks, device_moves = jax.numpy.asarray(log_liks), jax.numpy.asarray(moves)
+    palpate_s = timed(lambda: decide(prior, device_liks, 1.0, moves=device_moves).log_posterior, 3)
     subset = max(args.batch // 10, 1)
     numpy_s = timed(lambda: numpy_decide(np.asarray(prior), log_liks[:subset], 1.0,
                                          moves[:subset]), 1) * args.batch / subset  # fmt: skip
-    put_s = timed(lambda: decide(prior, log_liks, 1.0).log_posterior, 3)
+    put_s = timed(lambda: decide(prior, device_liks, 1.0).log_posterior, 3)
     dynamax = dynamax_filter(jax.numpy.asarray(log_liks[:subset]))
     dynamax_s = None if dynamax is None else timed(dynamax, 1) * args.batch / subset
 

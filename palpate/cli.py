@@ -689,11 +689,22 @@ def _add_bayes_argument(parser) -> None:
     )
 
 
+def _share_compilations() -> None:
+    """A command's programs are served from JAX's persistent cache where an earlier command
+    compiled them (the experiment's, a few seconds each)."""
+    import jax
+
+    from palpate.io.datasets import compilation_cache_dir
+
+    jax.config.update("jax_compilation_cache_dir", compilation_cache_dir())
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if not 0 <= getattr(args, "seed", 0) < 2**32:  # every command's --seed, before any work
             raise ValueError(f"--seed must be in [0, 2**32), got {args.seed}")
+        _share_compilations()
         args.run(args)
     except (ValueError, OSError, RuntimeError, ImportError) as error:
         print(f"palpate: error: {error}", file=sys.stderr)

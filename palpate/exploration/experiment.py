@@ -54,7 +54,7 @@ def run_experiment(
     u_fix: int | None = None,
     start_spread_mm: float = START_SPREAD_MM,
     reposition: str = "edge",
-    n_lanes: int = 128,
+    n_lanes: int = 64,
     runs_per_call: int = 2000,
     store=None,
     attrs: dict | None = None,

@@ -150,8 +150,10 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
         return active(lanes) & ~tapping(lanes)
 
     def tap_all(lanes):
-        tapped = jax.vmap(tap)(lanes)
-        return _select(tapping(lanes), tapped, lanes)
+        tapped = jax.vmap(tap)(lanes)  # a tap changes a lane's state and pose, nothing else
+        state, pose = _select(tapping(lanes), (tapped.state, tapped.pose),
+                              (lanes.state, lanes.pose))  # fmt: skip
+        return lanes._replace(state=state, pose=pose)
 
     def advance(carry):
         lanes, next_job, records = carry

@@ -27,6 +27,7 @@ __all__ = [
     "SPLITS",
     "DatasetError",
     "cached_path",
+    "compilation_cache_dir",
     "default",
     "describe",
     "load",
@@ -149,6 +150,13 @@ def simulate(
 def cache_dir() -> Path:
     """Where default datasets are cached: ``$PALPATE_CACHE_DIR`` or the user's cache directory."""
     return Path(os.environ.get("PALPATE_CACHE_DIR") or platformdirs.user_cache_dir("palpate"))
+
+
+def compilation_cache_dir() -> str:
+    """JAX's persistent compilation cache, which palpate's commands and a sweep's workers share,
+    so an experiment's programs compile once a machine, not once a process:
+    ``$JAX_COMPILATION_CACHE_DIR`` or ``jax/`` under `cache_dir`."""
+    return os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(cache_dir() / "jax")
 
 
 def cached_path(split: str, seed: int = 0, params: FingertipParams = FingertipParams()) -> Path:

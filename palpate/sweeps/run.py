@@ -76,7 +76,7 @@ def sweep(spec: Spec, out, *, client=None, workers: int | None = None,
     if todo:
         own = client is None
         if own:  # its workers share JAX's persistent cache: a program compiles once a sweep
-            cache = os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(datasets.cache_dir() / "jax")
+            cache = datasets.compilation_cache_dir()
             workers = workers or min(len(todo), usable_cores())
             # dask's nanny starts workers with glibc's MALLOC_TRIM_THRESHOLD_ at 64 KiB: XLA's
             # buffers, freed and mapped afresh at every step, about doubled a cell's time
