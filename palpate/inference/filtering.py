@@ -99,6 +99,8 @@ def fold_belief(log_belief: LogBelief, moved: Int[ArrayLike, "*batch"],
     position classes since, as one over the classes where it is now: a position past either end
     of the band counts as the end's class, which is what the sensor perceives there."""
     k = classes.n_positions
+    if k == 1:  # every position is the one class
+        return log_belief
     grid = _grid(log_belief, classes)
     moved = jnp.asarray(moved, jnp.int32)[..., None]
     source = jnp.arange(k) - moved  # the start position now at each class

@@ -57,6 +57,11 @@ def test_fold_is_batched_over_moves():
     for i, m in enumerate(moved):
         np.testing.assert_allclose(folded[i], brute_force_fold(np.exp(belief[i]), m, SMALL),
                                    atol=1e-6)  # fmt: skip
+    one = SMALL._replace(n_positions=1)  # a band of one class: every move stays in it
+    belief = random_belief(rng, (4,), one)
+    for i, m in enumerate(moved):
+        folded = np.exp(fold_belief(belief[i], m, one))
+        np.testing.assert_allclose(folded, brute_force_fold(np.exp(belief[i]), m, one), atol=1e-6)
 
 
 def test_a_sensor_moved_off_the_band_and_back_is_where_the_filter_says():
