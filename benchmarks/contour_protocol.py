@@ -30,8 +30,9 @@ PROTOCOL_RUNS = 10_000
 
 
 def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=50):
-    """Active perception: ``n_runs`` runs at one threshold, their taps in lockstep; returns the
-    mean taps of a decision."""
+    """Active perception: ``n_runs`` runs at one threshold, their taps in lockstep, the sensor
+    moved along the edge's normal (`palpate reproduce`'s default); returns the mean taps of a
+    decision."""
     a, k = CLASSES.n_angles, CLASSES.n_positions
     centre = np.array([circle.centre_x_mm, circle.centre_y_mm])
     start = rng.uniform(0, 2 * np.pi, n_runs)
@@ -44,7 +45,8 @@ def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=5
         moved, angle_hat = np.zeros(n_runs, int), np.zeros(n_runs, int)
         while not done.all():
             d = xy - centre
-            angle = np.round(np.degrees(np.arctan2(d[:, 1], d[:, 0])) / 5).astype(int) % a
+            normal = np.arctan2(d[:, 1], d[:, 0])  # the edge's, which the move goes along
+            angle = np.round(np.degrees(normal) / 5).astype(int) % a
             offset = np.hypot(d[:, 0], d[:, 1]) - circle.radius_mm
             nearest = np.round(np.clip(offset + 9.0, 0, 17.8) / 0.2).astype(int)
             recorded = np.clip(nearest - 1, 0, 87) + rng.integers(3, size=n_runs)
@@ -62,8 +64,7 @@ def numpy_runs(rng, table, threshold, circle, n_runs, n_decisions=72, max_taps=5
             done |= (angle_marginal[runs, angle_hat] > threshold) | (taps >= max_taps)
             move = np.where(done, 0, 9 - position_hat)
             moved = moved + move
-            heading = np.radians(5.0 * angle_hat)
-            xy = xy + move[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
+            xy = xy + move[:, None] * np.stack([np.cos(normal), np.sin(normal)], -1)
         total_taps += taps.sum()
         tangent = np.radians(5.0 * angle_hat + 90)
         xy = xy + circle.perimeter_mm / a * np.stack([np.cos(tangent), np.sin(tangent)], -1)
