@@ -35,10 +35,7 @@ def numpy_fold(belief, moved):
     ``moved [batch]`` since, over the classes where they are now (past an end: the end's)."""
     k = CLASSES.n_positions
     now = np.clip(np.arange(k) + moved[:, None], 0, k - 1)  # [batch, start position]
-    folded = np.zeros_like(belief)
-    for j in range(k):  # a loop over 18 positions, each a vectorised scatter over the batch
-        np.add.at(folded, (np.arange(len(moved)), slice(None), now[:, j]), belief[:, :, j])
-    return folded
+    return np.einsum("bap,bpc->bac", belief, now[:, :, None] == np.arange(k))
 
 
 def numpy_decide(log_prior, log_liks, threshold, moves):
