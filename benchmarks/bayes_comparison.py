@@ -8,8 +8,8 @@
   time, the leapfrog steps of warmup by window of 50 iterations and of sampling, and the time
   a step takes.
 
-The data are run means drawn from the model itself, at the report's shape (21 thresholds x 100
-runs x 3 strategies) and at parameters like the default report's angle errors (a Gamma mean of
+The data are run means drawn from the model itself, at the report's shape (3 strategies x 21
+thresholds x 100 runs) and at parameters like the default report's angle errors (a Gamma mean of
 6 deg, a concentration of 3, a twentieth of runs lost; ``--results FILE`` reads a results.nc
 instead).
 
@@ -35,21 +35,21 @@ from palpate.analysis import bayes
 from palpate.analysis.statistics import run_means
 from palpate.io.results import load_results
 
-SHAPE = (21, 100, 3)
+SHAPE = (3, 21, 100)
 TRUTH = {"log_mean": np.log(6.0), "concentration": 3.0, "zero": 0.01, "lost": 0.05,
          "lost_where": 0.5, "tau": 0.3}  # fmt: skip
 STEPS = 200  # Verlet steps a timing averages over
 
 
 def run_means_of(args) -> np.ndarray:
-    """``y [threshold, run, strategy]``: from ``args.results``, or drawn from the model."""
+    """``y [strategy, threshold, run]``: from ``args.results``, or drawn from the model."""
     if args.results:
         means = run_means(load_results(args.results), args.value, None)
-        return np.asarray(means.transpose("threshold", "run", "strategy").values, np.float32)
+        return np.asarray(means.transpose("strategy", "threshold", "run").values, np.float32)
     high, typical = bayes.highest_errors()[args.value], bayes.TYPICAL[args.value]
     model = partial(bayes.error_model, shape=SHAPE, high=high, typical=typical)
-    t, _, s = SHAPE
-    truth = {k: jnp.full((t, 1, 1 if k == "tau" else s), v) for k, v in TRUTH.items()}
+    s, t, _ = SHAPE
+    truth = {k: jnp.full((t, 1) if k == "tau" else (s, t, 1), v) for k, v in TRUTH.items()}
     trace = handlers.trace(handlers.seed(handlers.condition(model, truth), 0)).get_trace()
     return np.clip(np.asarray(trace["y"]["value"], np.float32), 0.0, high)
 

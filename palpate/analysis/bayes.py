@@ -1,8 +1,10 @@
 """Bayesian comparison of strategies: run-mean errors paired by run, with a component for runs
 that lose the contour; NUTS, ArviZ, posterior predictive checks and LOO.
 
-The data are `palpate.analysis.statistics.run_means`, ``y[threshold, run, strategy]``. Every
-threshold has parameters of its own (one program fits them all, independently):
+The data are `palpate.analysis.statistics.run_means`, ``y[strategy, threshold, run]``: the runs,
+the long axis, last and contiguous, so XLA's loops over them vectorise (with the three
+strategies last a fit took 2.9 times as long). Every threshold has parameters of its own (one
+program fits them all, independently):
 
 - a run effect ``u[t, r] ~ Normal(0, tau_t)`` on the log of the error, shared by the strategies
   on that run (the runs are paired: the same start and the same noise key);
@@ -163,7 +165,8 @@ class ErrorDistribution(dist.Distribution):
 
 
 def _observation(params, high, u, candidate: Candidate) -> ErrorDistribution:
-    """The distribution of ``y[t, r, s]`` given the parameters and run effects ``u[t, r, 1]``."""
+    """The distribution of ``y[s, t, r]`` given the parameters ``[s, t, 1]`` and run effects
+    ``u[t, r]``."""
     mean = jnp.exp(params["log_mean"] + u)
     lost = params["lost"] if candidate.lost else jnp.zeros_like(params["zero"])
     where = params["lost_where"] if candidate.lost else jnp.full_like(params["zero"], 0.5)
@@ -172,12 +175,12 @@ def _observation(params, high, u, candidate: Candidate) -> ErrorDistribution:
 
 
 def error_model(y=None, *, shape, high: float, typical: float, candidate: Candidate = MODEL):
-    """Run-mean errors ``y`` ``[threshold, run, strategy]`` (None: predict them at ``shape``),
+    """Run-mean errors ``y`` ``[strategy, threshold, run]`` (None: predict them at ``shape``),
     the largest possible error ``high`` and the priors' ``typical`` error, in the data's units."""
-    n_thresholds, n_runs, n_strategies = shape
-    thresholds = numpyro.plate("threshold", n_thresholds, dim=-3)
-    runs = numpyro.plate("run", n_runs, dim=-2)
-    strategies = numpyro.plate("strategy", n_strategies, dim=-1)
+    n_strategies, n_thresholds, n_runs = shape
+    strategies = numpyro.plate("strategy", n_strategies, dim=-3)
+    thresholds = numpyro.plate("threshold", n_thresholds, dim=-2)
+    runs = numpyro.plate("run", n_runs, dim=-1)
     with thresholds, strategies:
         params = {
             "log_mean": numpyro.sample("log_mean", dist.Normal(jnp.log(typical), 2.0)),
@@ -195,7 +198,7 @@ def error_model(y=None, *, shape, high: float, typical: float, candidate: Candid
                 u = tau * numpyro.sample("z", dist.Normal(0.0, 1.0))
     lost, where = params.get("lost", 0.0), params.get("lost_where", 0.0)
     found = (1 - lost) * (1 - params["zero"]) * jnp.exp(params["log_mean"] + tau**2 / 2)
-    numpyro.deterministic("mean", (found + lost * where * high)[:, 0, :])
+    numpyro.deterministic("mean", jnp.swapaxes((found + lost * where * high)[..., 0], -1, -2))
     with thresholds, runs, strategies:
         numpyro.sample("y", _observation(params, high, u, candidate), obs=y)
 
@@ -203,12 +206,12 @@ def error_model(y=None, *, shape, high: float, typical: float, candidate: Candid
 def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=None,
         num_warmup: int = 500, num_samples: int = 500, num_chains: int = 2,
         progress: bool = False, coords=None):  # fmt: skip
-    """NUTS on `error_model` for ``y`` ``[threshold, run, strategy]``: an ArviZ InferenceData
+    """NUTS on `error_model` for ``y`` ``[strategy, threshold, run]``: an ArviZ InferenceData
     with the posterior, the observed data, the divergences and, per run, the log-likelihood
     (`run_log_likelihood`) that LOO leaves out."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
-        raise ValueError(f"y must be [threshold, run, strategy] within [0, {high}]")
+        raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
     key = jax.random.PRNGKey(0) if key is None else key
     model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
     mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=num_warmup,
@@ -218,8 +221,9 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     samples = jax.tree.map(np.asarray, mcmc.get_samples(group_by_chain=True))
     flat = {k: v.reshape(-1, *v.shape[2:]) for k, v in samples.items()}
     loglik = run_log_likelihood(flat, y, high, candidate).reshape(num_chains, num_samples,
-                                                                  *y.shape[:2])  # fmt: skip
-    dims = {"tau": ["threshold"], "z": ["threshold", "run"], "y": ["threshold", "run", "strategy"]}
+                                                                  *y.shape[1:])  # fmt: skip
+    dims = {"tau": ["threshold"], "z": ["threshold", "run"], "mean": ["threshold", "strategy"],
+            "y": ["strategy", "threshold", "run"]}  # fmt: skip
     posterior = {k: v.reshape(num_chains, num_samples, *_site_shape(k, y.shape, squeeze=True))
                  for k, v in samples.items()}  # fmt: skip
     diverging = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["diverging"])
@@ -230,7 +234,7 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
         log_likelihood={"y": loglik},
         observed_data={"y": y},
         coords=coords or {},
-        dims=dims | {k: ["threshold", "strategy"] for k in posterior if k not in dims},
+        dims=dims | {k: ["strategy", "threshold"] for k in posterior if k not in dims},
     )  # fmt: skip
     idata.attrs["candidate"] = repr(candidate)
     return idata
@@ -239,12 +243,14 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
 def _site_shape(name: str, shape, squeeze: bool = False) -> tuple:
     """A sample site's shape under `error_model`'s plates for data of ``shape`` (``squeeze``:
     without the plates' singleton dims)."""
-    t, r, s = shape
+    s, t, r = shape
     if name == "tau":
-        return (t,) if squeeze else (t, 1, 1)
+        return (t,) if squeeze else (t, 1)
     if name == "z":
-        return (t, r) if squeeze else (t, r, 1)
-    return (t, s) if squeeze or name == "mean" else (t, 1, s)
+        return (t, r)
+    if name == "mean":
+        return (t, s)
+    return (s, t) if squeeze else (s, t, 1)
 
 
 def _draws(idata, shape, draws: int | None = None) -> dict:
@@ -261,7 +267,8 @@ def _draws(idata, shape, draws: int | None = None) -> dict:
 def run_log_likelihood(samples: dict, y, high: float, candidate: Candidate,
                        n_nodes: int = 20) -> np.ndarray:  # fmt: skip
     """The log-likelihood of each run's strategies together, ``[draw, threshold, run]``, the
-    run effect integrated out where there is one; ``samples`` ``{site: [draw, *site shape]}``.
+    run effect integrated out where there is one; ``samples`` ``{site: [draw, *site shape]}``,
+    ``y`` ``[strategy, threshold, run]``.
 
     The integral over ``z[t, r]`` (the standardised run effect) is adaptive Gauss-Hermite: its
     ``n_nodes`` are centred and scaled at the mean and s.d. of ``z``'s posterior draws, where
@@ -272,20 +279,20 @@ def run_log_likelihood(samples: dict, y, high: float, candidate: Candidate,
     if not candidate.paired:
 
         def unpaired(params):
-            return _observation(params, high, 0.0, candidate).log_prob(y).sum(-1)
+            return _observation(params, high, 0.0, candidate).log_prob(y).sum(-3)
 
         return np.asarray(jax.lax.map(unpaired, draws, batch_size=16))
     x, w = np.polynomial.hermite_e.hermegauss(n_nodes)  # weight exp(-x^2 / 2)
     x = x[:, None, None, None]
-    centre = jnp.mean(draws["z"], 0)  # [t, r, 1]
+    centre = jnp.mean(draws["z"], 0)  # [t, r]
     scale = jnp.maximum(jnp.std(draws["z"], 0), 1e-3)
-    z = centre + scale * x  # [node, t, r, 1]
+    z = centre + scale * x  # [node, 1, t, r]: the strategies' axis to broadcast over
     # int f(z) N(z) dz ~ sum_k w_k / sqrt(2 pi) f(z_k) scale N(z_k) / N(x_k)
     log_w = np.log(w / np.sqrt(2 * np.pi))[:, None, None, None] + (x**2 - z**2) / 2 + jnp.log(scale)
 
     def paired(params):
-        log_p = _observation(params, high, params["tau"] * z, candidate).log_prob(y).sum(-1)
-        return jax.nn.logsumexp(log_w[..., 0] + log_p, axis=0)
+        log_p = _observation(params, high, params["tau"] * z, candidate).log_prob(y).sum(-3)
+        return jax.nn.logsumexp(log_w[:, 0] + log_p, axis=0)
 
     return np.asarray(jax.lax.map(paired, draws, batch_size=16))
 
@@ -306,8 +313,11 @@ def posterior_predictive_check(idata, candidate: Candidate, high: float, typical
     model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
     key = jax.random.PRNGKey(1) if key is None else key
     replicated = np.asarray(Predictive(model, _draws(idata, y.shape, draws))(key)["y"])
-    statistics = {"mean": lambda a: a.mean(-2),
-                  "tail": lambda a: np.quantile(a, TAIL_QUANTILE, axis=-2)}  # fmt: skip
+    # over runs, then [..., threshold, strategy] as the table's rows run
+    statistics = {
+        "mean": lambda a: a.mean(-1).swapaxes(-1, -2),
+        "tail": lambda a: np.quantile(a, TAIL_QUANTILE, axis=-1).swapaxes(-1, -2),
+    }
     low, high_q = (1 - PPC_LEVEL) / 2, (1 + PPC_LEVEL) / 2
     columns = {}
     for name, statistic in statistics.items():
@@ -363,7 +373,7 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
     rope = ROPES.get(value) if rope is None else rope
     if rope is None or value not in TYPICAL:
         raise ValueError(f"no prior scale or ROPE for {value!r}; known: {sorted(TYPICAL)}")
-    means = run_means(results, value, strategies).transpose("threshold", "run", "strategy")
+    means = run_means(results, value, strategies).transpose("strategy", "threshold", "run")
     names = [str(s) for s in means.strategy.values]
     if len(names) < 2:
         raise ValueError("a comparison needs at least two strategies")

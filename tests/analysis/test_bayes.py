@@ -36,24 +36,24 @@ def test_the_error_distribution_is_normalised_and_has_its_mean():
 def test_the_run_likelihood_integrates_the_run_effect_out():
     """Adaptive Gauss-Hermite against a brute-force grid over the run effect."""
     rng = np.random.default_rng(0)
-    y = rng.gamma(3.0, 3.0, (2, 4, 3)).astype(np.float32)
+    y = rng.gamma(3.0, 3.0, (3, 2, 4)).astype(np.float32)  # [strategy, threshold, run]
     n = 5
-    samples = {"log_mean": jnp.asarray(rng.normal(2.0, 0.2, (n, 2, 1, 3))),
-               "concentration": jnp.asarray(rng.uniform(2, 5, (n, 2, 1, 3))),
-               "zero": jnp.full((n, 2, 1, 3), 0.05), "lost": jnp.full((n, 2, 1, 3), 0.05),
-               "lost_where": jnp.full((n, 2, 1, 3), 0.7),
-               "tau": jnp.asarray(rng.uniform(0.2, 0.6, (n, 2, 1, 1))),
-               "z": jnp.asarray(rng.normal(0, 1, (n, 2, 4, 1)))}  # fmt: skip
+    samples = {"log_mean": jnp.asarray(rng.normal(2.0, 0.2, (n, 3, 2, 1))),
+               "concentration": jnp.asarray(rng.uniform(2, 5, (n, 3, 2, 1))),
+               "zero": jnp.full((n, 3, 2, 1), 0.05), "lost": jnp.full((n, 3, 2, 1), 0.05),
+               "lost_where": jnp.full((n, 3, 2, 1), 0.7),
+               "tau": jnp.asarray(rng.uniform(0.2, 0.6, (n, 2, 1))),
+               "z": jnp.asarray(rng.normal(0, 1, (n, 2, 4)))}  # fmt: skip
     candidate = Candidate(paired=True, lost=True)
     got = run_log_likelihood(samples, y, HIGH, candidate)
     from palpate.analysis.bayes import _observation
 
     z = np.linspace(-8, 8, 4001)
     grid_log_p = jax.jit(lambda params, u: _observation(params, HIGH, u, candidate)
-                         .log_prob(y).sum(-1))  # fmt: skip
+                         .log_prob(y).sum(-3))  # fmt: skip
     for i in range(n):
         params = {k: v[i] for k, v in samples.items()}
-        u = params["tau"][None] * jnp.asarray(z)[:, None, None, None]  # [grid, t, r, 1]
+        u = params["tau"] * jnp.asarray(z)[:, None, None, None]  # [grid, 1, t, 1]
         log_p = grid_log_p(params, u)  # [grid, t, r]
         integrand = np.exp(np.asarray(log_p, float)) * np.exp(-(z**2) / 2)[:, None, None]
         expected = np.log(np.trapezoid(integrand, z, axis=0) / np.sqrt(2 * np.pi))
