@@ -14,6 +14,7 @@ from palpate.adaptation.forward import (
     PigForward,
     forward_named,
     predict,
+    uniform_positions,
 )
 from palpate.adaptation.strategies import (
     STRATEGIES,
@@ -40,4 +41,5 @@ __all__ = [
     "forward_named",
     "predict",
     "strategy_named",
+    "uniform_positions",
 ]

@@ -12,14 +12,12 @@ Both learners observe pairs of consecutive angle posteriors, ``[L]`` log-probabi
 
 from __future__ import annotations
 
-from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax.scipy.special import logsumexp
 
-from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassSpace
 from palpate.registry import Registry
 from palpate.types import Array, ArrayLike, Float, Int
@@ -33,6 +31,7 @@ __all__ = [
     "predict",
     "shift_divergences",
     "signed_shift",
+    "uniform_positions",
 ]
 
 
@@ -149,28 +148,32 @@ def forward_named(name: str):
     return FORWARD_MODELS.make(name)
 
 
-@partial(jax.jit, static_argnames="classes")
-def predict(log_posterior: Float[Array, " n_classes"], shift_probs: Float[Array, " n_angles"],
-            classes: ClassSpace = ClassSpace()) -> Float[Array, " n_classes"]:  # fmt: skip
-    """Eq. 13 under uncertainty about the shift: the angle belief rolled by each shift,
-    ``sum_d shift_probs[d] P(v - d | z)``, and a uniform position.
+@jax.jit
+def predict(log_angle: Float[Array, " n_angles"], shift_probs: Float[Array, " n_angles"]
+            ) -> Float[Array, " n_angles"]:  # fmt: skip
+    """Eq. 13 under uncertainty about the shift: the last decision's angle belief rolled by
+    each shift, ``sum_d shift_probs[d] P(v - d | z)``.
+
+    Args:
+        log_angle: ``[L]`` the angle log-probabilities (`log_angle_marginal` of a posterior).
+        shift_probs: ``[L]`` probabilities of the shifts.
+
+    Returns:
+        ``[L]`` log P_predict of the angle (``-inf`` where every contribution underflows).
+    """
+    peak = log_angle.max()
+    circulant = _rolled(shift_probs).T  # [v, j] = s[v - j]
+    return jnp.log(circulant @ jnp.exp(log_angle - peak)) + peak  # sum_j s[v - j] p(j)
+
+
+def uniform_positions(log_angle: Float[Array, " n_angles"], classes: ClassSpace = ClassSpace()
+                      ) -> Float[Array, " n_classes"]:  # fmt: skip
+    """A predicted angle belief over the classes, the position uniform.
 
     The forward model predicts the angle only: after the tangent step the sensor's position is
     not known to within a class (a circle's curvature moves it outwards, recentring rounds to
     whole classes), and a confident wrong position prior costs the position accuracy that the
     taps would give (docs/method.md has the numbers).
-
-    Args:
-        log_posterior: ``[n_classes]`` normalised.
-        shift_probs: ``[L]`` probabilities of the shifts.
-
-    Returns:
-        ``[n_classes]`` log P_predict (``-inf`` where every contribution underflows).
     """
-    log_angle = log_angle_marginal(log_posterior, classes)
-    peak = log_angle.max()
-    n = classes.n_angles
-    circulant = _rolled(shift_probs).T  # [v, j] = s[v - j]
-    rolled = jnp.log(circulant @ jnp.exp(log_angle - peak)) + peak  # sum_j s[v - j] p(j)
-    joint = rolled[:, None] - jnp.log(classes.n_positions)
-    return jnp.broadcast_to(joint, (n, classes.n_positions)).reshape(-1)
+    joint = log_angle[:, None] - jnp.log(classes.n_positions)
+    return jnp.broadcast_to(joint, (classes.n_angles, classes.n_positions)).reshape(-1)

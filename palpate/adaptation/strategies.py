@@ -28,6 +28,7 @@ from palpate.adaptation.forward import (
     forward_named,
     predict,
     signed_shift,
+    uniform_positions,
 )
 from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassPrior, ClassSpace
@@ -105,9 +106,11 @@ def _select(when, new, old):
 
 
 class WeightedState(NamedTuple):
-    """Attributes:
-    log_posterior: ``[n_classes]`` the last decision's posterior (what was perceived).
-    log_predict, log_prior: ``[n_classes]`` the current decision's prediction and prior.
+    """Angle beliefs ``[n_angles]`` only: the forward model and the confidence see no more.
+
+    Attributes:
+    log_posterior: the last decision's posterior angles (what was perceived).
+    log_predict, log_prior: the current decision's predicted angles and its prior's.
     forward: the forward model's `ForwardState`; confidence: its `ConfidenceState`.
     decisions: decisions concluded so far.
     """
@@ -149,33 +152,30 @@ class Weighted(NamedTuple):
     def init(self, classes: ClassSpace) -> WeightedState:
         if self.weigh not in ("prior", "posterior"):
             raise ValueError(f"weigh must be 'prior' or 'posterior', got {self.weigh!r}")
-        base = self.class_prior.log_prior(classes)
+        base = log_angle_marginal(self.class_prior.log_prior(classes), classes)
         return WeightedState(base, base, base, self.forward.init(classes),
                              self.confidence.init(), jnp.zeros((), jnp.int32))  # fmt: skip
 
     def prior(self, state: WeightedState, classes: ClassSpace):
-        log_predict = predict(state.log_posterior, self.forward.shift_probs(state.forward),
-                              classes)  # fmt: skip
+        log_predict = predict(state.log_posterior, self.forward.shift_probs(state.forward))
         log_prior = self.class_prior.log_prior(classes)
         if self.weigh == "prior":
             alpha = jnp.where(state.decisions >= 2, state.confidence.alpha, 0.0)
-            log_prior = mix(alpha, log_predict, log_prior)  # Eq. 11
-        return log_prior, state._replace(log_predict=log_predict, log_prior=log_prior)
+            log_prior = mix(alpha, uniform_positions(log_predict, classes), log_prior)  # Eq. 11
+        started = log_angle_marginal(log_prior, classes)
+        return log_prior, state._replace(log_predict=log_predict, log_prior=started)
 
     def conclude(self, state: WeightedState, log_posterior, classes: ClassSpace):
         ready = state.decisions >= 2
-        predicted, perceived = (log_angle_marginal(b, classes)
-                                for b in (state.log_predict, log_posterior))  # fmt: skip
-        started = log_angle_marginal(state.log_prior, classes)
-        assessed = self.confidence.assess(state.confidence, predicted, started, perceived)
+        predicted, perceived = state.log_predict, log_angle_marginal(log_posterior, classes)
+        assessed = self.confidence.assess(state.confidence, predicted, state.log_prior, perceived)
         alpha = jnp.where(ready, state.confidence.alpha, 0.0)
         decision = log_posterior
         if self.weigh == "posterior":
-            decision = mix(alpha, state.log_predict, log_posterior)  # Eq. 12
-        learnt = self.forward.learn(state.forward, log_angle_marginal(state.log_posterior, classes),
-                                    perceived)  # fmt: skip
+            decision = mix(alpha, uniform_positions(predicted, classes), log_posterior)  # Eq. 12
+        learnt = self.forward.learn(state.forward, state.log_posterior, perceived)
         next_state = state._replace(
-            log_posterior=log_posterior,
+            log_posterior=perceived,
             forward=_select(state.decisions >= 1, learnt, state.forward),
             confidence=_select(ready, assessed, state.confidence),
             decisions=state.decisions + 1,

@@ -6,8 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from jax.scipy.special import logsumexp
 
-from palpate.adaptation import BayesForward, PigForward, forward_named, predict
+from palpate.adaptation import BayesForward, PigForward, forward_named, predict, uniform_positions
 from palpate.adaptation.forward import shift_divergences, signed_shift
+from palpate.inference import log_angle_marginal
 from palpate.models import ClassSpace
 
 SPACE = ClassSpace()
@@ -33,10 +34,12 @@ def test_prediction_is_the_angle_marginal_rolled_by_each_shift_with_uniform_posi
     angle = np.exp(np.asarray(posterior)).reshape(L, -1).sum(-1)
     shifts = np.asarray(jax.nn.softmax(jax.random.normal(jax.random.PRNGKey(1), (L,))))
     expected = sum(s * np.roll(angle, d) for d, s in enumerate(shifts))
-    got = np.exp(np.asarray(predict(posterior, jnp.asarray(shifts), SPACE))).reshape(L, -1)
+    log_angle = log_angle_marginal(posterior, SPACE)
+    predicted = uniform_positions(predict(log_angle, jnp.asarray(shifts)), SPACE)
+    got = np.exp(np.asarray(predicted)).reshape(L, -1)
     np.testing.assert_allclose(got, np.repeat(expected[:, None] / 18, 18, 1), rtol=1e-4)
-    one_hot = np.exp(np.asarray(predict(posterior, jax.nn.one_hot(3, L), SPACE))).reshape(L, -1)
-    np.testing.assert_allclose(one_hot.sum(-1), np.roll(angle, 3), rtol=1e-4)
+    one_hot = np.exp(np.asarray(predict(log_angle, jax.nn.one_hot(3, L))))
+    np.testing.assert_allclose(one_hot, np.roll(angle, 3), rtol=1e-4)
 
 
 def test_shift_divergences_are_kl_to_each_roll():

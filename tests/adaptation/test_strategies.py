@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from jax.scipy.special import logsumexp
 
-from palpate.adaptation import Active, Weighted, predict, strategy_named
+from palpate.adaptation import Active, Weighted, predict, strategy_named, uniform_positions
 from palpate.adaptation.strategies import mix
 from palpate.exploration.contour import follow_edges
+from palpate.inference import log_angle_marginal
 from palpate.models import ClassPrior, ClassSpace
 
 SPACE = ClassSpace()
@@ -58,7 +59,8 @@ def test_weighted_strategies_apply_eq_11_or_12_with_their_alpha(name, class_prio
             assert np.isnan(adaptation.alpha) and int(adaptation.predicted_angle) == -1
             continue
         shifts = strategy.forward.shift_probs(state.forward)
-        prediction = predict(posteriors[t - 1], shifts, SPACE)
+        last = log_angle_marginal(posteriors[t - 1], SPACE)
+        prediction = uniform_positions(predict(last, shifts), SPACE)
         alpha = float(adaptation.alpha)
         assert 0 <= alpha <= 1
         if name == "weighted_prior":
