@@ -208,7 +208,7 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
         progress: bool = False, coords=None):  # fmt: skip
     """NUTS on `error_model` for ``y`` ``[strategy, threshold, run]``: an ArviZ InferenceData
     with the posterior, the observed data, the divergences and, per run, the log-likelihood
-    (`run_log_likelihood`) that LOO leaves out."""
+    ``y_run`` ``[chain, draw, threshold, run]`` (`run_log_likelihood`) that LOO leaves out."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
         raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
@@ -223,7 +223,7 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     loglik = run_log_likelihood(flat, y, high, candidate).reshape(num_chains, num_samples,
                                                                   *y.shape[1:])  # fmt: skip
     dims = {"tau": ["threshold"], "z": ["threshold", "run"], "mean": ["threshold", "strategy"],
-            "y": ["strategy", "threshold", "run"]}  # fmt: skip
+            "y": ["strategy", "threshold", "run"], "y_run": ["threshold", "run"]}  # fmt: skip
     posterior = {k: v.reshape(num_chains, num_samples, *_site_shape(k, y.shape, squeeze=True))
                  for k, v in samples.items()}  # fmt: skip
     diverging = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["diverging"])
@@ -231,7 +231,7 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     idata = az.from_dict(
         posterior=posterior,
         sample_stats={"diverging": diverging},
-        log_likelihood={"y": loglik},
+        log_likelihood={"y_run": loglik},  # a run's strategies together: LOO's unit
         observed_data={"y": y},
         coords=coords or {},
         dims=dims | {k: ["strategy", "threshold"] for k in posterior if k not in dims},

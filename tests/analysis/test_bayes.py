@@ -63,6 +63,9 @@ def test_the_run_likelihood_integrates_the_run_effect_out():
 def test_the_bayesian_interval_covers_the_known_difference(comparison):
     results, fit = comparison
     assert fit.chosen == "paired, lost"  # LOO prefers the run effect and the lost component
+    run_log_lik = fit.fits[fit.chosen].log_likelihood["y_run"]  # what LOO left out: one run
+    assert run_log_lik.dims == ("chain", "draw", "threshold", "run")
+    assert run_log_lik.sizes["run"] == results.sizes["run"]
     d = fit.differences.set_index("threshold")
     truth = true_difference(FACTORS, LOST_FAR)
     assert ((d.hdi_low <= truth) & (truth <= d.hdi_high)).all(), (d, truth)
