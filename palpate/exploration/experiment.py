@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 
@@ -12,6 +11,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
+from palpate.cores import usable_cores
 from palpate.exploration.contour import START_SPREAD_MM, contour_runs, following_defaults
 from palpate.exploration.lanes import check_reposition
 from palpate.inference.evidence import check_thresholds
@@ -24,7 +24,6 @@ __all__ = [
     "RESULT_VARIABLES",
     "in_memory",
     "run_experiment",
-    "usable_cores",
 ]
 
 PAPER_THRESHOLDS = tuple(np.round(np.r_[np.arange(0.0, 0.951, 0.05), 0.99], 2))
@@ -255,9 +254,3 @@ def _template(keys, strategies, thresholds, n_decisions, likelihood, contour, en
             **(attrs or {}),
         },
     )
-
-
-def usable_cores() -> int:
-    """The cores this process may run on: its affinity where the OS keeps one (a sweep's worker
-    holds a share of the machine), else every core."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1

@@ -5,7 +5,6 @@ from palpate.inference.evidence import (
     EvidenceState,
     check_thresholds,
     decide,
-    tap_until,
 )
 from palpate.inference.filtering import (
     angle_marginal,
@@ -28,6 +27,5 @@ __all__ = [
     "log_angle_marginal",
     "map_estimate",
     "marginals",
-    "tap_until",
     "update",
 ]

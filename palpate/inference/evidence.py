@@ -1,14 +1,14 @@
 """Accumulating evidence tap by tap until a belief threshold is crossed (Eq. 1, 5-8).
 
 The state of a decision in progress is an `EvidenceState`; `init` starts one from a prior,
-`step` takes one tap into it, `running` says whether it takes another, and `tap_until` loops
-one decision to its end. `decide` runs it on given taps; contour following's lanes
-(`palpate.exploration.lanes`) and the live loop drive the same `step` and `running`. Pure
-functions: jit and vmap them.
+`step` takes one tap into it and `running` says whether it takes another. `decide` runs them on
+given taps, a block of episodes at a time; contour following's lanes (`palpate.exploration.lanes`)
+and the live loop drive the same `step` and `running`. Pure functions: jit and vmap them.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import NamedTuple
 
@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from palpate.cores import usable_cores
 from palpate.inference.filtering import filter_step, fold_belief, map_estimate
 from palpate.models.classes import ClassSpace
 from palpate.types import Array, ArrayLike, Bool, BoolScalar, Float, Int, IntScalar, Scalar
@@ -29,7 +30,6 @@ __all__ = [
     "posterior",
     "running",
     "step",
-    "tap_until",
 ]
 
 
@@ -93,12 +93,6 @@ def running(state: EvidenceState, max_taps: int) -> BoolScalar:
     return (state.taps < max_taps) & ~state.crossed
 
 
-def tap_until(tap, state: EvidenceState, *, max_taps: int) -> EvidenceState:
-    """The tap-until-threshold loop: ``state = tap(state)`` while `running` (``tap`` calls
-    `step`)."""
-    return jax.lax.while_loop(lambda s: running(s, max_taps), tap, state)
-
-
 class Decision(NamedTuple):
     """The outcome of decision episodes, each field ``[...]`` (with a leading ``[n_thresholds]``
     where the threshold was a vector).
@@ -122,7 +116,7 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
            log_liks: Float[ArrayLike, "*batch n_taps n_classes"],
            threshold: Float[ArrayLike, ""] | Float[ArrayLike, " n_thresholds"], *,
            max_taps: int | None = None, moves: Int[ArrayLike, "*batch n_taps"] | None = None,
-           classes: ClassSpace = ClassSpace()) -> Decision:  # fmt: skip
+           classes: ClassSpace = ClassSpace(), block: int | None = None) -> Decision:  # fmt: skip
     """Accumulate evidence tap by tap until the largest angle marginal exceeds ``threshold``.
 
     Args:
@@ -135,6 +129,10 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
             ``t``; a tap past either end of the band is the end's. None: the sensor stays
             put.
         classes: the class space of the beliefs.
+        block: episodes filtered together, each block tap by tap until its last is decided
+            (default: 128 on a CPU, where their beliefs then stay in cache; all of them on a
+            GPU). On a CPU the blocks are shared over the usable cores, one thread each. Only
+            the time depends on it.
 
     Returns:
         a `Decision`.
@@ -148,7 +146,7 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
         raise ValueError(
             f"log_liks must have shape [..., n_taps, {classes.n_classes}], got {log_liks.shape}"
         )
-    if bool(jnp.isnan(log_liks).any()) or bool(jnp.isnan(log_prior).any()):
+    if bool(_any_nan(log_liks)) or bool(_any_nan(log_prior)):
         raise ValueError("log_prior and log_liks must not hold NaN")
     n_taps = log_liks.shape[-2]
     max_taps = n_taps if max_taps is None else int(max_taps)
@@ -158,28 +156,108 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
     moves = jnp.zeros(log_liks.shape[:-1], jnp.int32) if moves is None else jnp.asarray(moves)
     if moves.shape != log_liks.shape[:-1]:
         raise ValueError(f"moves must have shape {log_liks.shape[:-1]}, got {moves.shape}")
-    episodes = partial(_decide, max_taps=max_taps, classes=classes)
+    batch, n_episodes = log_liks.shape[:-2], int(np.prod(log_liks.shape[:-2], dtype=int))
+    log_liks = log_liks.reshape(n_episodes, n_taps, classes.n_classes)
+    moves = moves.reshape(n_episodes, n_taps)
+    if log_prior.ndim > 1:  # one prior per episode; a single one is not copied for each
+        log_prior = jnp.broadcast_to(log_prior, (*batch, classes.n_classes)).reshape(n_episodes, -1)
+    block = _block_size(n_episodes, block)
+    cores = _cores(n_episodes, block)
+    size = -(-n_episodes // cores)  # episodes a share: the last overlaps the one before
+    starts = [min(c * size, n_episodes - size) for c in range(cores)]
+    ends = [*starts[1:], n_episodes]
+    share = partial(_decide, log_prior, log_liks, moves=moves, size=size, max_taps=max_taps,
+                    classes=classes, block=block)  # fmt: skip
     if threshold.ndim == 1:
-        return jax.vmap(episodes, in_axes=(None, None, 0, None))(
-            log_prior, log_liks, jnp.asarray(threshold), moves
-        )
-    return episodes(log_prior, log_liks, jnp.asarray(threshold), moves)
+        share = jax.vmap(share, in_axes=(0, None))
+    if cores == 1:
+        whole = share(jnp.asarray(threshold), 0)
+    else:
+        with ThreadPoolExecutor(cores) as pool:  # each call releases the GIL: one a core
+            shares = list(pool.map(partial(share, jnp.asarray(threshold)), starts))
+        sizes = tuple(end - start for start, end in zip(starts, ends, strict=True))
+        whole = _whole(shares, sizes, axis=threshold.ndim)
+    axis = threshold.ndim  # the episodes'
+    return jax.tree.map(lambda x: x.reshape(*x.shape[:axis], *batch, *x.shape[axis + 1 :]), whole)
 
 
-@partial(jax.jit, static_argnames=("max_taps", "classes"))
-def _decide(log_prior, log_liks, threshold, moves, *, max_taps, classes):
-    """`decide` for one threshold: `tap_until` vmapped over the batch's episodes."""
-    batch = log_liks.shape[:-2]
+@partial(jax.jit, static_argnames=("sizes", "axis"))
+def _whole(shares, sizes, *, axis):
+    """The shares' `Decision`s as one, the first ``sizes`` episodes (on ``axis``) of each."""
+    return jax.tree.map(lambda *parts: jnp.concatenate(
+        [jax.lax.slice_in_dim(x, 0, size, axis=axis) for x, size in zip(parts, sizes, strict=True)],
+        axis=axis), *shares)  # fmt: skip
 
-    def episode(log_prior, log_liks, moves):
-        def tap(state):
-            return step(state, moves[state.taps], log_liks[state.taps], threshold, classes)
 
-        state = tap_until(tap, init(log_prior), max_taps=max_taps)
-        log_posterior = posterior(state, classes)
-        return Decision(state.taps, state.crossed, *map_estimate(log_posterior, classes),
-                        log_posterior)  # fmt: skip
+@jax.jit
+def _any_nan(x: Array) -> Array:
+    return jnp.isnan(jnp.max(x))  # the maximum is NaN where any is: one fast reduction
 
-    flat = [x.reshape(-1, *x.shape[len(batch):]) for x in (
-        jnp.broadcast_to(log_prior, (*batch, classes.n_classes)), log_liks, moves)]  # fmt: skip
-    return jax.tree.map(lambda x: x.reshape(*batch, *x.shape[1:]), jax.vmap(episode)(*flat))
+
+_CPU_BLOCK = 128
+"""Episodes `decide` filters together on a CPU: a block's beliefs and likelihoods (5 KB each an
+episode) stay in a core's cache through its taps (docs/performance.md)."""
+
+
+def _block_size(n_episodes: int, block: int | None = None) -> int:
+    """Episodes `decide` filters together: ``block``, or on a CPU `_CPU_BLOCK`, on another device
+    (a GPU) all at once; never more than ``n_episodes``."""
+    if block is None:
+        block = _CPU_BLOCK if jax.default_backend() == "cpu" else n_episodes
+    if block < 1:
+        raise ValueError(f"block must be at least 1, got {block}")
+    return max(1, min(block, n_episodes))
+
+
+def _cores(n_episodes: int, block: int) -> int:
+    """Calls `decide` shares its episodes over: on a CPU one a usable core, each of two blocks
+    at least; elsewhere one."""
+    if jax.default_backend() != "cpu":
+        return 1
+    return max(1, min(usable_cores(), n_episodes // (2 * block)))
+
+
+@partial(jax.jit, static_argnames=("size", "max_taps", "classes", "block"))
+def _decide(log_prior, log_liks, threshold, first, *, moves, size, max_taps, classes, block):
+    """`decide` for one threshold on the ``size`` episodes from ``first`` on, ``block`` at a
+    time, each block tap by tap until its last episode is decided: an episode's taps are in step
+    with its block's while it runs, so a block's tap is one slice of ``log_liks``, not a gather.
+
+    Args:
+        log_prior: ``[n_classes]``, every episode's, or ``[n_episodes, n_classes]``.
+        log_liks: ``[n_episodes, n_taps, n_classes]``; moves: ``[n_episodes, n_taps]``.
+
+    Returns:
+        a `Decision` of the ``size`` episodes.
+    """
+
+    def filter_block(i, out):
+        at = jnp.minimum(i * block, size - block)  # the last block overlaps the one before
+        start = first + at
+
+        def tap(carry):
+            t, state = carry
+            taps = jax.lax.dynamic_slice(log_liks, (start, t, 0), (block, 1, classes.n_classes))
+            moved = jax.lax.dynamic_slice(moves, (start, t), (block, 1))
+            tapped = jax.vmap(step, (0, 0, 0, None, None))(state, moved[:, 0], taps[:, 0],
+                                                           threshold, classes)  # fmt: skip
+            on = jax.vmap(running, (0, None))(state, max_taps)
+            return t + 1, jax.tree.map(
+                lambda a, b: jnp.where(on.reshape(-1, *[1] * (a.ndim - 1)), a, b), tapped, state
+            )
+
+        def any_running(carry):
+            return jax.vmap(running, (0, None))(carry[1], max_taps).any()
+
+        prior = (jnp.broadcast_to(log_prior, (block, classes.n_classes)) if log_prior.ndim == 1
+                 else jax.lax.dynamic_slice_in_dim(log_prior, start, block))  # fmt: skip
+        _, state = jax.lax.while_loop(any_running, tap, (0, jax.vmap(init)(prior)))
+        log_posterior = jax.vmap(posterior, (0, None))(state, classes)
+        decision = Decision(state.taps, state.crossed, *map_estimate(log_posterior, classes),
+                            log_posterior)  # fmt: skip
+        return jax.tree.map(lambda o, d: jax.lax.dynamic_update_slice_in_dim(o, d, at, 0),
+                            out, decision)  # fmt: skip
+
+    out = Decision(*[jnp.zeros(size, d) for d in (jnp.int32, bool, jnp.int32, jnp.int32)],
+                   jnp.zeros((size, classes.n_classes), log_liks.dtype))  # fmt: skip
+    return jax.lax.fori_loop(0, -(-size // block), filter_block, out)

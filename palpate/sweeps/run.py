@@ -18,8 +18,8 @@ from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 from tqdm.auto import tqdm
 
 from palpate.adaptation import strategy_named
+from palpate.cores import usable_cores
 from palpate.exploration import DatasetEnvironment, SimulatedEnvironment, run_experiment
-from palpate.exploration.experiment import usable_cores
 from palpate.io import datasets
 from palpate.io.datasets import read_netcdf
 from palpate.io.files import write_atomic

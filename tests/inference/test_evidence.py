@@ -90,12 +90,9 @@ def test_the_steps_of_one_episode_are_decides():
     got = decide(prior, log_liks, 0.6, moves=moves, classes=SMALL)
     assert (int(state.taps), bool(state.crossed)) == (int(got.taps), bool(got.decided))
     assert int(state.angle) == int(got.angle_class)
-    moves, log_liks = jnp.asarray(moves), jnp.asarray(log_liks)  # indexed by a traced tap
-    again = evidence.tap_until(
-        lambda s: evidence.step(s, moves[s.taps], log_liks[s.taps], 0.6, SMALL),
-        evidence.init(jnp.asarray(prior)), max_taps=8,
-    )  # fmt: skip
-    np.testing.assert_array_equal(again.log_belief, state.log_belief)
+    # the fields match to the float (decide's steps are the same step, vmapped in blocks)
+    np.testing.assert_allclose(np.exp(got.log_posterior),
+                               np.exp(evidence.posterior(state, SMALL)), atol=1e-6)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -110,3 +107,42 @@ def test_check_thresholds(thresholds, ndim, ok):
     else:
         with pytest.raises(ValueError, match="thresholds must be"):
             check_thresholds(thresholds, ndim)
+
+
+@pytest.mark.parametrize("block", [7, 30, 64])
+def test_blocks_of_episodes_change_no_decision(block):
+    rng = np.random.default_rng(8)  # 30 episodes: blocks of 7 leave a last one that overlaps
+    log_liks = rng.normal(scale=1.5, size=(30, 12, SPACE.n_classes)).astype(np.float32)
+    moves = rng.integers(-2, 3, size=(30, 12))
+    whole = decide(SPACE.log_prior(), log_liks, 0.5, moves=moves, block=1)
+    got = decide(SPACE.log_prior(), log_liks, 0.5, moves=moves, block=block)
+    assert len(set(np.asarray(whole.taps).tolist())) > 3  # the episodes end at different taps
+    for field in ("taps", "decided", "angle_class", "position_class"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(whole, field))
+    np.testing.assert_allclose(got.log_posterior, whole.log_posterior, atol=1e-5)
+
+
+@pytest.mark.parametrize("cores", [2, 3])
+def test_episodes_shared_over_cores_change_no_decision(monkeypatch, cores):
+    rng = np.random.default_rng(9)  # 100 episodes in shares of 50 or 34, the last overlapping
+    prior = random_belief(rng, (100,), classes=SMALL)
+    log_liks = rng.normal(scale=1.5, size=(100, 8, SMALL.n_classes)).astype(np.float32)
+    moves = rng.integers(-2, 3, size=(100, 8))
+    thresholds = np.array([0.3, 0.9])
+    monkeypatch.setattr(evidence, "usable_cores", lambda: 1)
+    alone = decide(prior, log_liks, thresholds, moves=moves, classes=SMALL, block=7)
+    monkeypatch.setattr(evidence, "usable_cores", lambda: cores)
+    assert evidence._cores(100, 7) == cores
+    shared = decide(prior, log_liks, thresholds, moves=moves, classes=SMALL, block=7)
+    for field in ("taps", "decided", "angle_class", "position_class"):
+        np.testing.assert_array_equal(getattr(shared, field), getattr(alone, field))
+    np.testing.assert_array_equal(shared.log_posterior, alone.log_posterior)
+    for i in (0, 33, 50, 66, 99):  # each episode is its own, wherever its share began
+        one = decide(prior[i], log_liks[i], thresholds, moves=moves[i], classes=SMALL)
+        np.testing.assert_array_equal(shared.taps[:, i], one.taps)
+        np.testing.assert_allclose(shared.log_posterior[:, i], one.log_posterior, atol=1e-5)
+
+
+def test_block_must_be_positive():
+    with pytest.raises(ValueError, match="block must be at least 1"):
+        decide(SPACE.log_prior(), np.zeros((3, 2, SPACE.n_classes)), 0.5, block=0)
