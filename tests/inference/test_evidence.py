@@ -90,7 +90,7 @@ def test_the_steps_of_one_episode_are_decides():
     got = decide(prior, log_liks, 0.6, moves=moves, classes=SMALL)
     assert (int(state.taps), bool(state.crossed)) == (int(got.taps), bool(got.decided))
     assert int(state.angle) == int(got.angle_class)
-    # the fields match to the float (decide's steps are the same step, vmapped in blocks)
+    # and its posterior is the steps' own, to float rounding (the same steps, vmapped in blocks)
     np.testing.assert_allclose(np.exp(got.log_posterior),
                                np.exp(evidence.posterior(state, SMALL)), atol=1e-6)  # fmt: skip
 
