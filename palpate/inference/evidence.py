@@ -164,8 +164,7 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
     block = _block_size(n_episodes, block)
     cores = _cores(n_episodes, block)
     size = -(-n_episodes // cores)  # episodes a share: the last overlaps the one before
-    starts = [min(c * size, n_episodes - size) for c in range(cores)]
-    ends = [*starts[1:], n_episodes]
+    starts = tuple(min(c * size, n_episodes - size) for c in range(cores))
     share = partial(_decide, log_prior, log_liks, moves=moves, size=size, max_taps=max_taps,
                     classes=classes, block=block)  # fmt: skip
     if threshold.ndim == 1:
@@ -175,18 +174,25 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
     else:
         with ThreadPoolExecutor(cores) as pool:  # each call releases the GIL: one a core
             shares = list(pool.map(partial(share, jnp.asarray(threshold)), starts))
-        sizes = tuple(end - start for start, end in zip(starts, ends, strict=True))
-        whole = _whole(shares, sizes, axis=threshold.ndim)
+        whole = _whole(shares, starts, n_episodes=n_episodes, axis=threshold.ndim)
     axis = threshold.ndim  # the episodes'
     return jax.tree.map(lambda x: x.reshape(*x.shape[:axis], *batch, *x.shape[axis + 1 :]), whole)
 
 
-@partial(jax.jit, static_argnames=("sizes", "axis"))
-def _whole(shares, sizes, *, axis):
-    """The shares' `Decision`s as one, the first ``sizes`` episodes (on ``axis``) of each."""
-    return jax.tree.map(lambda *parts: jnp.concatenate(
-        [jax.lax.slice_in_dim(x, 0, size, axis=axis) for x, size in zip(parts, sizes, strict=True)],
-        axis=axis), *shares)  # fmt: skip
+@partial(jax.jit, static_argnames=("starts", "n_episodes", "axis"))
+def _whole(shares, starts, *, n_episodes, axis):
+    """The shares' `Decision`s as one of ``n_episodes`` on ``axis``, each share written from its
+    start (where two overlap, they hold the same values). Writes, not a concatenation: XLA's
+    concatenation of the posteriors took twice as long."""
+
+    def join(*parts):
+        shape = (*parts[0].shape[:axis], n_episodes, *parts[0].shape[axis + 1 :])
+        whole = jnp.zeros(shape, parts[0].dtype)
+        for part, start in zip(parts, starts, strict=True):
+            whole = jax.lax.dynamic_update_slice_in_dim(whole, part, start, axis)
+        return whole
+
+    return jax.tree.map(join, *shares)
 
 
 @jax.jit
