@@ -167,15 +167,15 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
     starts = tuple(min(c * size, n_episodes - size) for c in range(cores))
     share = partial(_decide, log_prior, log_liks, moves=moves, size=size, max_taps=max_taps,
                     classes=classes, block=block)  # fmt: skip
-    if threshold.ndim == 1:
+    axis = threshold.ndim  # the episodes' in the results: after the thresholds', if a vector
+    if axis == 1:
         share = jax.vmap(share, in_axes=(0, None))
     if cores == 1:
         whole = share(jnp.asarray(threshold), 0)
     else:
         with ThreadPoolExecutor(cores) as pool:  # each call releases the GIL: one a core
             shares = list(pool.map(partial(share, jnp.asarray(threshold)), starts))
-        whole = _whole(shares, starts, n_episodes=n_episodes, axis=threshold.ndim)
-    axis = threshold.ndim  # the episodes'
+        whole = _whole(shares, starts, n_episodes=n_episodes, axis=axis)
     return jax.tree.map(lambda x: x.reshape(*x.shape[:axis], *batch, *x.shape[axis + 1 :]), whole)
 
 
