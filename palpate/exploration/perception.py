@@ -84,7 +84,7 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
     def prior(strategy_state, xy):
         log_prior, strategy_state = strategy.prior(strategy_state, classes)
         zero = jnp.zeros((), jnp.int32)
-        return PerceptionState(evidence.init(log_prior), zero, xy), strategy_state
+        return PerceptionState(evidence.init(log_prior, classes), zero, xy), strategy_state
 
     def tap(state, log_lik, threshold, normal_deg=None):
         e = evidence.step(state.evidence, state.move, log_lik, threshold, classes)

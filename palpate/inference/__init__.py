@@ -7,18 +7,21 @@ from palpate.inference.evidence import (
     decide,
 )
 from palpate.inference.filtering import (
+    angle_major,
     angle_marginal,
     filter_step,
     fold_belief,
     log_angle_marginal,
     map_estimate,
     marginals,
+    position_major,
     update,
 )
 
 __all__ = [
     "Decision",
     "EvidenceState",
+    "angle_major",
     "angle_marginal",
     "check_thresholds",
     "decide",
@@ -27,5 +30,6 @@ __all__ = [
     "log_angle_marginal",
     "map_estimate",
     "marginals",
+    "position_major",
     "update",
 ]

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from palpate.cores import usable_cores
-from palpate.inference.filtering import filter_step, fold_belief, map_estimate
+from palpate.inference.filtering import filter_step, fold_belief, map_estimate, position_major
 from palpate.models.classes import ClassSpace
 from palpate.types import Array, ArrayLike, Bool, BoolScalar, Float, Int, IntScalar, Scalar
 
@@ -37,8 +37,9 @@ class EvidenceState(NamedTuple):
     """A decision in progress.
 
     Attributes:
-        log_belief: the belief over the classes where the decision began, ``[n_classes]``
-            (`palpate.inference.filter_step`; `posterior` gives it where the sensor is now).
+        log_belief: the belief over the classes where the decision began, position-major
+            ``[n_classes]`` (`palpate.inference.filter_step`; `posterior` gives it over the
+            angle-major classes where the sensor is now).
         moved: position classes the sensor moved since the decision began; int32.
         taps: taps taken so far; crossed: whether the largest angle marginal exceeds the
             threshold (Eq. 8).
@@ -65,10 +66,12 @@ def check_thresholds(thresholds: Float[ArrayLike, ...], ndim: int | None = None)
     return t
 
 
-def init(log_prior: Float[Array, " n_classes"]) -> EvidenceState:
+def init(log_prior: Float[Array, " n_classes"], classes: ClassSpace = ClassSpace()
+         ) -> EvidenceState:  # fmt: skip
     """A decision before its first tap, from ``log_prior`` ``[n_classes]``."""
     zero = jnp.zeros((), jnp.int32)
-    return EvidenceState(jnp.asarray(log_prior), zero, zero, jnp.zeros((), bool), zero, zero)
+    log_belief = position_major(jnp.asarray(log_prior), classes)
+    return EvidenceState(log_belief, zero, zero, jnp.zeros((), bool), zero, zero)
 
 
 def step(state: EvidenceState, move: IntScalar, log_lik: Float[Array, " n_classes"],
@@ -255,9 +258,13 @@ def _decide(log_prior, log_liks, threshold, first, *, moves, size, max_taps, cla
         def any_running(carry):
             return jax.vmap(running, (0, None))(carry[1], max_taps).any()
 
-        prior = (jnp.broadcast_to(log_prior, (block, classes.n_classes)) if log_prior.ndim == 1
-                 else jax.lax.dynamic_slice_in_dim(log_prior, start, block))  # fmt: skip
-        _, state = jax.lax.while_loop(any_running, tap, (0, jax.vmap(init)(prior)))
+        if log_prior.ndim == 1:  # every episode's: its start is made once
+            started = jax.tree.map(lambda x: jnp.broadcast_to(x, (block, *x.shape)),
+                                   init(log_prior, classes))  # fmt: skip
+        else:
+            prior = jax.lax.dynamic_slice_in_dim(log_prior, start, block)
+            started = jax.vmap(init, (0, None))(prior, classes)
+        _, state = jax.lax.while_loop(any_running, tap, (0, started))
         log_posterior = jax.vmap(posterior, (0, None))(state, classes)
         decision = Decision(state.taps, state.crossed, *map_estimate(log_posterior, classes),
                             log_posterior)  # fmt: skip

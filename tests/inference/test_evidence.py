@@ -84,7 +84,7 @@ def test_the_steps_of_one_episode_are_decides():
     prior = random_belief(rng, classes=SMALL)
     log_liks = rng.normal(scale=1.5, size=(8, SMALL.n_classes)).astype(np.float32)
     moves = rng.integers(-2, 3, size=8)
-    state = evidence.init(jnp.asarray(prior))
+    state = evidence.init(jnp.asarray(prior), SMALL)
     while bool(evidence.running(state, max_taps=8)):
         state = evidence.step(state, moves[state.taps], log_liks[state.taps], 0.6, SMALL)
     got = decide(prior, log_liks, 0.6, moves=moves, classes=SMALL)

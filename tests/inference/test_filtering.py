@@ -6,11 +6,13 @@ from hypothesis import strategies as st
 from scipy.special import logsumexp
 
 from palpate.inference import (
+    angle_major,
     angle_marginal,
     decide,
     fold_belief,
     map_estimate,
     marginals,
+    position_major,
     update,
 )
 from tests.inference.brute_force import SMALL, SPACE, brute_force_fold, random_belief
@@ -39,11 +41,19 @@ def test_marginals_and_map():
     np.testing.assert_array_equal(k, grid.sum(1).argmax(-1))
 
 
+def test_the_filters_layout_is_the_transposed_grid_and_back():
+    belief = random_belief(np.random.default_rng(4), (2,), SMALL)
+    grid = belief.reshape(2, SMALL.n_angles, SMALL.n_positions)
+    start = position_major(belief, SMALL)
+    np.testing.assert_array_equal(start.reshape(2, SMALL.n_positions, -1), grid.transpose(0, 2, 1))
+    np.testing.assert_array_equal(angle_major(start, SMALL), belief)
+
+
 @settings(max_examples=40, deadline=None)
 @given(moved=st.integers(-40, 40), seed=st.integers(0, 2**16))
 def test_fold_matches_brute_force(moved, seed):
     belief = random_belief(np.random.default_rng(seed))
-    folded = np.exp(fold_belief(belief, moved))
+    folded = np.exp(fold_belief(position_major(belief), moved))
     np.testing.assert_allclose(folded, brute_force_fold(np.exp(belief), moved, SPACE), atol=1e-6)
     np.testing.assert_allclose(folded.sum(), 1.0, rtol=1e-5)  # nothing is lost at the ends
     if moved == 0:
@@ -53,14 +63,14 @@ def test_fold_matches_brute_force(moved, seed):
 def test_fold_is_batched_over_moves():
     rng = np.random.default_rng(2)
     belief, moved = random_belief(rng, (4,), SMALL), np.array([-5, -1, 0, 3])
-    folded = np.exp(fold_belief(belief, moved, SMALL))
+    folded = np.exp(fold_belief(position_major(belief, SMALL), moved, SMALL))
     for i, m in enumerate(moved):
         np.testing.assert_allclose(folded[i], brute_force_fold(np.exp(belief[i]), m, SMALL),
                                    atol=1e-6)  # fmt: skip
     one = SMALL._replace(n_positions=1)  # a band of one class: every move stays in it
     belief = random_belief(rng, (4,), one)
     for i, m in enumerate(moved):
-        folded = np.exp(fold_belief(belief[i], m, one))
+        folded = np.exp(fold_belief(position_major(belief[i], one), m, one))
         np.testing.assert_allclose(folded, brute_force_fold(np.exp(belief[i]), m, one), atol=1e-6)
 
 
