@@ -140,8 +140,8 @@ def fold_belief(log_belief: LogBelief, moved: Int[ArrayLike, "*batch"],
     # one after a move up (after none, each end is its own start position)
     down = moved < 0
     now = jnp.arange(k) + moved  # where each start position is now
-    end = logsumexp(jnp.where(jnp.where(down, now <= 0, now >= k - 1)[..., :, None], grid,
-                              -jnp.inf), axis=-2)  # fmt: skip
+    piled = jnp.where(down, now <= 0, now >= k - 1)[..., :, None]
+    end = logsumexp(jnp.where(piled, grid, -jnp.inf), axis=-2)
     low = jnp.where(down, end, inside[..., 0, :])
     high = jnp.where(down, inside[..., k - 1, :], end)
     folded = inside.at[..., 0, :].set(low).at[..., k - 1, :].set(high)

@@ -6,6 +6,8 @@ import pytest
 from palpate.adaptation import strategy_named
 from palpate.exploration import follow_contour
 from palpate.exploration.contour import start_position
+from palpate.inference import angle_marginal
+from palpate.inference.evidence import posterior
 from palpate.io import datasets
 from palpate.io.live import LivePerception, run_live
 from palpate.io.rig import simulated_rig
@@ -94,6 +96,20 @@ class Blind(GaussianLikelihood):
 
     def log_likelihood(self, params, taps):
         return jnp.full((*taps.shape[:-2], 1296), -jnp.inf)
+
+
+def test_the_pictures_angle_belief_is_the_posteriors(fitted):
+    """The live picture's angle belief, read off the start classes, is the angle marginal of the
+    belief where the sensor is now, after taps that moved it."""
+    likelihood, params, environment = fitted
+    perception = LivePerception(likelihood, params, strategy_named("active"), threshold=1.0)
+    state, _ = perception.prior(perception.init(), jnp.zeros(2, jnp.float32))
+    for angle_deg, offset_mm in ((40.0, 3.0), (45.0, -1.0), (40.0, 0.5)):
+        tap = environment.tap(TAP_KEY, jnp.float32(angle_deg), jnp.float32(offset_mm))
+        state, *_ = perception.tap(params, state, np.asarray(tap), perception.threshold)
+    assert int(state.evidence.moved) != 0
+    expected = angle_marginal(posterior(state.evidence, environment.classes), environment.classes)
+    np.testing.assert_allclose(perception.angle_belief(state), expected, atol=1e-6)
 
 
 def test_nan_parameters_and_a_belief_gone_non_finite_send_no_move(fitted):
