@@ -68,8 +68,10 @@ def shift_divergences(
         ``[L]`` nats.
     """
     current = jnp.exp(log_current)
-    terms = jnp.where(current > 0, current * (log_current - _rolled(log_previous)), 0.0)
-    return jnp.sum(terms, axis=-1)  # 0 log 0 = 0: an angle ruled out adds nothing
+    # 0 log 0 = 0: an angle ruled out adds nothing (and the floor keeps 0 x -inf from NaN)
+    own = jnp.sum(jnp.where(current > 0, current * log_current, 0.0), axis=-1)
+    floor = jnp.finfo(log_previous.dtype).min
+    return own - _rolled(jnp.maximum(log_previous, floor)) @ current  # over the rolls at once
 
 
 def signed_shift(shift: Int[ArrayLike, "*n"], n_angles: int) -> Int[ArrayLike, "*n"]:

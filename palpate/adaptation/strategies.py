@@ -2,8 +2,9 @@
 
 A strategy carries its own state from one decision to the next (a pytree in the experiments'
 scan carry): `init` makes it; `prior` gives the log prior a decision starts from; `conclude`
-turns the posterior at the threshold into the posterior the decision is taken on, and says how
-it adapted (`Adaptation`). Both return the updated state.
+turns the evidence at the threshold (`palpate.inference.EvidenceState`) into the marginals the
+decision is taken on (its MAP classes, Eq. 8-9, are theirs), and says how it adapted
+(`Adaptation`). Both return the updated state.
 
 - `Active`, active Bayesian perception (the paper's Figure 4A): the class prior every time
   (flat, as in the paper, unless a `ClassPrior` is given).
@@ -28,8 +29,9 @@ from palpate.adaptation.forward import (
     forward_named,
     predict,
     signed_shift,
-    uniform_positions,
 )
+from palpate.inference import evidence
+from palpate.inference.evidence import EvidenceState
 from palpate.inference.filtering import log_angle_marginal
 from palpate.models.classes import ClassPrior, ClassSpace
 from palpate.registry import Registry
@@ -39,10 +41,12 @@ __all__ = [
     "STRATEGIES",
     "Active",
     "Adaptation",
+    "Marginals",
     "Strategy",
     "Weighted",
     "WeightedState",
     "mix",
+    "mix_prior",
     "strategy_named",
 ]
 
@@ -64,6 +68,14 @@ class Adaptation(NamedTuple):
 NO_ADAPTATION = Adaptation(np.float32(np.nan), np.float32(np.nan), np.int32(-1))
 
 
+class Marginals(NamedTuple):
+    """What a decision is taken on: position ``[n_positions]`` and angle ``[n_angles]``
+    probabilities (Eq. 6-7) of the classes where the sensor is."""
+
+    position: Float[Array, " n_positions"]
+    angle: Float[Array, " n_angles"]
+
+
 class Strategy(Protocol):
     name: str
 
@@ -73,9 +85,10 @@ class Strategy(Protocol):
         """``(log prior [n_classes], state)`` at the start of a decision."""
         ...
 
-    def conclude(self, state, log_posterior: Float[Array, " n_classes"], classes: ClassSpace
-                 ) -> tuple[Float[Array, " n_classes"], Any, Adaptation]:  # fmt: skip
-        """``(log posterior to decide on [n_classes], next state, Adaptation)``."""
+    def conclude(self, state, evidence: EvidenceState, classes: ClassSpace
+                 ) -> tuple[Marginals, Any, Adaptation]:  # fmt: skip
+        """``(the Marginals to decide on, next state, Adaptation)`` of a decision's evidence
+        (its posterior: `palpate.inference.evidence.posterior` and the functions beside)."""
         ...
 
 
@@ -92,13 +105,37 @@ class Active(NamedTuple):
     def prior(self, state, classes: ClassSpace):
         return self.class_prior.log_prior(classes), state
 
-    def conclude(self, state, log_posterior, classes: ClassSpace):
-        return log_posterior, state, NO_ADAPTATION
+    def conclude(self, state, e: EvidenceState, classes: ClassSpace):
+        return Marginals(*evidence.posterior_marginals(e, classes)), state, NO_ADAPTATION
 
 
 def mix(alpha: Scalar, log_p: Float[Array, "*n"], log_q: Float[Array, "*n"]) -> Float[Array, "*n"]:
-    """``log(alpha p + (1 - alpha) q)`` (Eq. 11-12) of log-probabilities."""
+    """``log(alpha p + (1 - alpha) q)`` of log-probabilities: Eq. 11 (and Eq. 12 over the
+    classes; `Weighted` mixes its marginals)."""
     return jnp.logaddexp(jnp.log(alpha) + log_p, jnp.log1p(-alpha) + log_q)
+
+
+def mix_prior(alpha: Scalar, log_predict: Float[Array, " n_angles"], class_prior: ClassPrior,
+              classes: ClassSpace
+              ) -> tuple[Float[Array, " n_classes"], Float[Array, " n_angles"]]:  # fmt: skip
+    """Eq. 11, ``alpha P_predict + (1 - alpha) P_prior``, the prediction's positions uniform
+    (`palpate.adaptation.uniform_positions`), through the class hierarchy: the angles mixed
+    (`mix`), then each angle's positions, the uniform ones weighed by the prediction's share of
+    the angle. One logarithm a class, none where the class prior's positions are uniform too.
+
+    Returns:
+        ``(log prior [n_classes], its angle log-marginal [n_angles])``.
+    """
+    angle_probs, position_probs = classes.prior_tables(class_prior.angle_probs,
+                                                       class_prior.position_probs)  # fmt: skip
+    log_angles = mix(alpha, log_predict, jnp.log(angle_probs))
+    if class_prior.position_probs is None:
+        log_positions = jnp.full(position_probs.shape, -jnp.log(classes.n_positions))
+    else:  # an angle neither puts weight on has no share
+        share = jnp.exp(jnp.log(alpha) + log_predict - log_angles)
+        share = jnp.where(log_angles > -jnp.inf, share, 0.0)[:, None]
+        log_positions = jnp.log(share / classes.n_positions + (1 - share) * position_probs)
+    return (log_angles[:, None] + log_positions).reshape(-1), log_angles
 
 
 def _select(when, new, old):
@@ -158,21 +195,25 @@ class Weighted(NamedTuple):
 
     def prior(self, state: WeightedState, classes: ClassSpace):
         log_predict = predict(state.log_posterior, self.forward.shift_probs(state.forward))
-        log_prior = self.class_prior.log_prior(classes)
         if self.weigh == "prior":
             alpha = jnp.where(state.decisions >= 2, state.confidence.alpha, 0.0)
-            log_prior = mix(alpha, uniform_positions(log_predict, classes), log_prior)  # Eq. 11
-        started = log_angle_marginal(log_prior, classes)
+            log_prior, started = mix_prior(alpha, log_predict, self.class_prior, classes)
+        else:
+            log_prior = self.class_prior.log_prior(classes)
+            started = log_angle_marginal(log_prior, classes)
         return log_prior, state._replace(log_predict=log_predict, log_prior=started)
 
-    def conclude(self, state: WeightedState, log_posterior, classes: ClassSpace):
+    def conclude(self, state: WeightedState, e: EvidenceState, classes: ClassSpace):
         ready = state.decisions >= 2
-        predicted, perceived = state.log_predict, log_angle_marginal(log_posterior, classes)
+        predicted, perceived = state.log_predict, evidence.posterior_log_angles(e, classes)
         assessed = self.confidence.assess(state.confidence, predicted, state.log_prior, perceived)
         alpha = jnp.where(ready, state.confidence.alpha, 0.0)
-        decision = log_posterior
-        if self.weigh == "posterior":
-            decision = mix(alpha, uniform_positions(predicted, classes), log_posterior)  # Eq. 12
+        decision = Marginals(*evidence.posterior_marginals(e, classes))
+        if self.weigh == "posterior":  # Eq. 12's marginals: the prediction's positions uniform
+            decision = Marginals(
+                alpha / classes.n_positions + (1 - alpha) * decision.position,
+                alpha * jnp.exp(predicted) + (1 - alpha) * decision.angle,
+            )
         learnt = self.forward.learn(state.forward, state.log_posterior, perceived)
         next_state = state._replace(
             log_posterior=perceived,

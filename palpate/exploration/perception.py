@@ -17,7 +17,6 @@ import jax.numpy as jnp
 from palpate.adaptation.strategies import Adaptation, Strategy
 from palpate.inference import evidence
 from palpate.inference.evidence import EvidenceState
-from palpate.inference.filtering import map_estimate
 from palpate.models.classes import ClassSpace
 from palpate.types import XY, Array, Int, Scalar
 
@@ -95,9 +94,9 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
         return PerceptionState(e, move, xy)
 
     def conclude(strategy_state, state):
-        log_posterior = evidence.posterior(state.evidence, classes)
-        decision, strategy_state, adaptation = strategy.conclude(strategy_state, log_posterior,
+        decision, strategy_state, adaptation = strategy.conclude(strategy_state, state.evidence,
                                                                  classes)  # fmt: skip
-        return strategy_state, Conclusion(*map_estimate(decision, classes), adaptation)
+        return strategy_state, Conclusion(jnp.argmax(decision.angle),
+                                          jnp.argmax(decision.position), adaptation)  # fmt: skip
 
     return Perception(init, prior, tap, conclude)

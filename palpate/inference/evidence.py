@@ -15,9 +15,16 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.scipy.special import logsumexp
 
 from palpate.cores import usable_cores
-from palpate.inference.filtering import filter_step, fold_belief, map_estimate, position_major
+from palpate.inference.filtering import (
+    filter_step,
+    fold_belief,
+    map_estimate,
+    normalise,
+    position_major,
+)
 from palpate.models.classes import ClassSpace
 from palpate.types import Array, ArrayLike, Bool, BoolScalar, Float, Int, IntScalar, Scalar
 
@@ -28,6 +35,8 @@ __all__ = [
     "decide",
     "init",
     "posterior",
+    "posterior_log_angles",
+    "posterior_marginals",
     "running",
     "step",
 ]
@@ -89,6 +98,25 @@ def step(state: EvidenceState, move: IntScalar, log_lik: Float[Array, " n_classe
 def posterior(state: EvidenceState, classes: ClassSpace) -> Float[Array, " n_classes"]:
     """The decision's belief over the classes where the sensor is now (Eq. 1), normalised."""
     return fold_belief(state.log_belief, state.moved, classes)
+
+
+def posterior_marginals(
+    state: EvidenceState, classes: ClassSpace
+) -> tuple[Float[Array, " n_positions"], Float[Array, " n_angles"]]:
+    """The marginals of `posterior` (Eq. 6-7), ``[n_positions]`` and ``[n_angles]``, without
+    folding it: the start classes' marginals, one exponential a class, the positions then moved
+    (those past either end of the band piled on the end's class); a move leaves the angles be."""
+    _, start_positions, angles = normalise(state.log_belief, classes)
+    k = classes.n_positions
+    now = jnp.clip(jnp.arange(k) + state.moved, 0, k - 1)  # where each start position is now
+    return start_positions @ (now[:, None] == jnp.arange(k)), angles
+
+
+def posterior_log_angles(state: EvidenceState, classes: ClassSpace) -> Float[Array, " n_angles"]:
+    """The angle marginal of `posterior` as log-probabilities ``[n_angles]``, in log space (no
+    angle's underflows): a move leaves the angles be, so no fold is needed."""
+    grid = state.log_belief.reshape(classes.n_positions, classes.n_angles)
+    return logsumexp(grid, axis=0)
 
 
 def running(state: EvidenceState, max_taps: int) -> BoolScalar:

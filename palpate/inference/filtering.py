@@ -31,6 +31,7 @@ __all__ = [
     "log_angle_marginal",
     "map_estimate",
     "marginals",
+    "normalise",
     "position_major",
     "update",
 ]
@@ -165,7 +166,14 @@ def filter_step(log_belief: LogBelief, moved: Int[ArrayLike, "*batch"], log_lik:
         [..., n_angles])``, the posterior position-major, the position marginal over the start
         positions (a sensor's position now is its start position plus ``moved``).
     """
-    joint = log_belief + _seen(log_lik, moved, classes)
+    return normalise(log_belief + _seen(log_lik, moved, classes), classes)
+
+
+def normalise(joint: LogBelief, classes: ClassSpace
+              ) -> tuple[LogBelief, Float[Array, "*batch n_positions"],
+                         Float[Array, "*batch n_angles"]]:  # fmt: skip
+    """A position-major belief ``[..., n_classes]``, not normalised, normalised, and its position
+    and angle marginals, from one exponential per class (`filter_step`'s outputs)."""
     peak = jnp.max(joint, axis=-1, keepdims=True)
     scaled = jnp.exp(joint - peak)
     grid = scaled.reshape(*scaled.shape[:-1], classes.n_positions, classes.n_angles)

@@ -19,8 +19,7 @@ import numpy as np
 
 from palpate.exploration.contour import following_defaults, tangent_step
 from palpate.exploration.perception import active_perception
-from palpate.inference.evidence import check_thresholds, running
-from palpate.inference.filtering import angle_major, angle_marginal
+from palpate.inference.evidence import check_thresholds, posterior_marginals, running
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS
 from palpate.world.objects import Circle
@@ -88,9 +87,7 @@ class LivePerception:
         self.prior = jax.jit(kernel.prior)
         self.tap = jax.jit(tap)
         self.conclude = jax.jit(conclude)
-        # a move changes positions, not angles: the start classes' angle marginal is the one now
-        self.angle_belief = jax.jit(lambda state: angle_marginal(
-            angle_major(state.evidence.log_belief, classes), classes))  # fmt: skip
+        self.angle_belief = jax.jit(lambda state: posterior_marginals(state.evidence, classes)[1])
 
     def warm_up(self) -> None:
         """Compile every step now (two decisions' worth: a strategy's state after its first

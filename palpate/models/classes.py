@@ -118,8 +118,9 @@ class ClassSpace(NamedTuple):
         position_mm = np.abs(np.asarray(position_hat) - np.asarray(position_true))
         return angle_deg, position_mm * self.position_step_mm
 
-    def _prior_probs(self, angle_probs, position_probs):
-        """``[n_angles]`` and ``[n_angles, n_positions]`` prior tables, uniform where None."""
+    def prior_tables(self, angle_probs, position_probs):
+        """The hierarchy's ``[n_angles]`` and ``[n_angles, n_positions]`` prior tables from
+        `hierarchy`'s arguments, uniform where None."""
         if angle_probs is None:
             angle_probs = jnp.full(self.n_angles, 1.0 / self.n_angles)
         if position_probs is None:
@@ -139,7 +140,7 @@ class ClassSpace(NamedTuple):
             ``(angle_class, position_class)``; the class index is recorded as the deterministic
             site ``"class"``. Written for enumeration: the indices may be broadcast arrays.
         """
-        angle_probs, position_probs = self._prior_probs(angle_probs, position_probs)
+        angle_probs, position_probs = self.prior_tables(angle_probs, position_probs)
         angle = numpyro.sample("angle", dist.Categorical(probs=angle_probs))
         position = numpyro.sample("position", dist.Categorical(Vindex(position_probs)[angle]))
         numpyro.deterministic("class", self.index(position, angle))
@@ -147,7 +148,7 @@ class ClassSpace(NamedTuple):
 
     def log_prior(self, angle_probs=None, position_probs=None) -> jnp.ndarray:
         """Log prior over class indices, ``[n_classes]``, of the same hierarchy, in closed form."""
-        angle_probs, position_probs = self._prior_probs(angle_probs, position_probs)
+        angle_probs, position_probs = self.prior_tables(angle_probs, position_probs)
         joint = jnp.log(angle_probs)[:, None] + jnp.log(position_probs)
         return joint.reshape(-1)
 

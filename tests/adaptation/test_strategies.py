@@ -7,9 +7,9 @@ import pytest
 from jax.scipy.special import logsumexp
 
 from palpate.adaptation import Active, Weighted, predict, strategy_named, uniform_positions
-from palpate.adaptation.strategies import mix
+from palpate.adaptation.strategies import mix, mix_prior
 from palpate.exploration.contour import follow_edges
-from palpate.inference import log_angle_marginal
+from palpate.inference import evidence, log_angle_marginal, marginals
 from palpate.models import ClassPrior, ClassSpace
 
 SPACE = ClassSpace()
@@ -29,15 +29,43 @@ def test_mix_is_eq_11_and_12():
         np.testing.assert_allclose(np.exp(mix(alpha, p, q)), expected, rtol=1e-5, atol=1e-12)
 
 
+@pytest.mark.parametrize("alpha", [0.0, 0.3, 1.0])
+@pytest.mark.parametrize("zeros", [False, True], ids=["positive", "with zeros"])
+def test_mix_prior_is_eq_11_over_the_classes(alpha, zeros):
+    """Through the hierarchy as over the classes, where the class prior rules out an angle and
+    some positions, and the prediction every angle but a few."""
+    rng = np.random.default_rng(2)
+    angles, positions = rng.dirichlet(np.ones(72)), rng.dirichlet(np.ones(18), size=72)
+    log_predict = np.log(rng.dirichlet(np.ones(72))).astype(np.float32)
+    if zeros:
+        angles[5], positions[:, 3] = 0.0, 0.0
+        log_predict[10:] = -np.inf
+        log_predict[:10] -= logsumexp(log_predict[:10])
+    for class_prior in (ClassPrior(), ClassPrior(angles / angles.sum(),
+                        positions / positions.sum(-1, keepdims=True)).check(SPACE)):  # fmt: skip
+        log_prior, log_angles = mix_prior(alpha, log_predict, class_prior, SPACE)
+        expected = mix(alpha, uniform_positions(log_predict, SPACE), class_prior.log_prior(SPACE))
+        np.testing.assert_allclose(np.exp(log_prior), np.exp(expected), rtol=1e-5, atol=1e-12)
+        np.testing.assert_allclose(log_angles, log_angle_marginal(expected, SPACE), rtol=1e-5)
+        assert not np.isnan(log_prior).any()
+
+
 def conclude_sequence(strategy, posteriors):
+    """Each decision concluded on the evidence whose posterior is the next of ``posteriors``."""
     state = strategy.init(SPACE)
     out = []
     for posterior in posteriors:
         prior, state = strategy.prior(state, SPACE)
-        decision, next_state, adaptation = strategy.conclude(state, posterior, SPACE)
+        decision, next_state, adaptation = strategy.conclude(state, evidence.init(posterior),
+                                                             SPACE)  # fmt: skip
         out.append((prior, decision, state, adaptation))
         state = next_state
     return out
+
+
+def assert_marginals(got, expected):
+    for g, e in zip(got, expected, strict=True):  # positions, then angles
+        np.testing.assert_allclose(g, e, atol=1e-6)
 
 
 def random_class_prior(seed):
@@ -55,7 +83,7 @@ def test_weighted_strategies_apply_eq_11_or_12_with_their_alpha(name, class_prio
     for t, (prior, decision, state, adaptation) in enumerate(steps):
         if t < 2:  # no prediction before Delta is learnt from a pair of decisions
             np.testing.assert_allclose(prior, flat)
-            np.testing.assert_allclose(decision, posteriors[t])
+            assert_marginals(decision, marginals(posteriors[t]))
             assert np.isnan(adaptation.alpha) and int(adaptation.predicted_angle) == -1
             continue
         shifts = strategy.forward.shift_probs(state.forward)
@@ -66,10 +94,11 @@ def test_weighted_strategies_apply_eq_11_or_12_with_their_alpha(name, class_prio
         if name == "weighted_prior":
             assert alpha == pytest.approx(float(state.confidence.alpha))
             np.testing.assert_allclose(prior, mix(alpha, prediction, flat), atol=1e-5)
-            np.testing.assert_allclose(decision, posteriors[t])
-        else:
+            assert_marginals(decision, marginals(posteriors[t]))
+        else:  # the marginals of Eq. 12's mixture over the classes
             np.testing.assert_allclose(prior, flat)
-            np.testing.assert_allclose(decision, mix(alpha, prediction, posteriors[t]), atol=1e-5)
+            expected = marginals(mix(alpha, prediction, posteriors[t]))
+            assert_marginals(decision, expected)
 
 
 def test_active_perception_starts_every_decision_from_the_class_prior(fitted):

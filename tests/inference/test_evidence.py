@@ -95,6 +95,27 @@ def test_the_steps_of_one_episode_are_decides():
                                np.exp(evidence.posterior(state, SMALL)), atol=1e-6)  # fmt: skip
 
 
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**16), n_taps=st.integers(0, 6))
+def test_the_posteriors_marginals_come_from_the_filter_without_a_fold(seed, n_taps):
+    """After moves far enough to pile start positions on an end, or none; before any tap the
+    prior's (SMALL's positions, 5, are fewer than the moves reach)."""
+    rng = np.random.default_rng(seed)
+    prior = random_belief(rng, classes=SMALL)
+    log_liks = rng.normal(scale=1.5, size=(n_taps, SMALL.n_classes)).astype(np.float32)
+    moves = rng.integers(-4, 5, size=n_taps)
+    _, _, posterior = brute_force_episode(prior, log_liks, moves, 1.0, SMALL)
+    state = evidence.init(jnp.asarray(prior), SMALL)
+    for move, log_lik in zip(moves, log_liks, strict=True):
+        state = evidence.step(state, move, log_lik, 1.0, SMALL)
+    grid = posterior.reshape(SMALL.n_angles, SMALL.n_positions)
+    position, angle = evidence.posterior_marginals(state, SMALL)
+    np.testing.assert_allclose(position, grid.sum(0), atol=1e-5)
+    np.testing.assert_allclose(angle, grid.sum(1), atol=1e-5)
+    np.testing.assert_allclose(evidence.posterior_log_angles(state, SMALL), np.log(grid.sum(1)),
+                               rtol=1e-4, atol=1e-5)  # fmt: skip
+
+
 @pytest.mark.parametrize(
     "thresholds, ndim, ok",
     [(0.5, None, True), ([0.0, 1.0], None, True), (0.5, 1, False), ([0.5], 0, False),
