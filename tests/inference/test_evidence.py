@@ -97,9 +97,9 @@ def test_the_steps_of_one_episode_are_decides():
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**16), n_taps=st.integers(0, 6))
-def test_the_posteriors_marginals_come_from_the_filter_without_a_fold(seed, n_taps):
+def test_the_posteriors_marginals_need_no_fold(seed, n_taps):
     """After moves far enough to pile start positions on an end, or none; before any tap the
-    prior's (SMALL's positions, 5, are fewer than the moves reach)."""
+    prior's (the moves reach past SMALL's 4 positions)."""
     rng = np.random.default_rng(seed)
     prior = random_belief(rng, classes=SMALL)
     log_liks = rng.normal(scale=1.5, size=(n_taps, SMALL.n_classes)).astype(np.float32)
