@@ -4,9 +4,11 @@
 - the potential's value and gradient in one loop of steps (velocity Verlet), the bound a
   sampler's step could reach, and the same steps in a loop nested in a loop, as numpyro's
   samplers run them (a step inside the sampling loop and the tree's loop);
-- one fit as `palpate.analysis.bayes.fit` runs it (2 chains, 500 warmup and 500 draws): its
-  time, the leapfrog steps of warmup by window of 50 iterations and of sampling, and the time
-  a step takes.
+- one fit as `palpate.analysis.bayes.fit` runs it (2 chains, 500 warmup and 500 draws), its
+  chains vectorised in one program and as `palpate.analysis.bayes.chain_method` runs them (in
+  parallel, a CPU device a core, as the ``palpate`` command sets JAX up): its time, the
+  leapfrog steps of warmup by window of 50 iterations and of sampling, and the time a step
+  takes.
 
 The data are run means drawn from the model itself, at the report's shape (3 strategies x 21
 thresholds x 100 runs) and at parameters like the default report's angle errors (a Gamma mean of
@@ -33,6 +35,7 @@ from numpyro.infer.util import initialize_model
 
 from palpate.analysis import bayes
 from palpate.analysis.statistics import run_means
+from palpate.cores import usable_cores
 from palpate.io.results import load_results
 
 SHAPE = (3, 21, 100)
@@ -75,7 +78,9 @@ def main() -> None:
     parser.add_argument("--results", help="a results.nc (default: run means drawn from the model)")
     parser.add_argument("--value", default="angle_error_deg", choices=sorted(bayes.TYPICAL))
     args = parser.parse_args()
-    print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()})")
+    jax.config.update("jax_num_cpu_devices", usable_cores())  # as the palpate command does
+    print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()}), "
+          f"{jax.local_device_count()} of them")  # fmt: skip
     y = jnp.asarray(run_means_of(args))
     high, typical = bayes.highest_errors()[args.value], bayes.TYPICAL[args.value]
     model = partial(bayes.error_model, shape=y.shape, high=high, typical=typical)
@@ -87,18 +92,30 @@ def main() -> None:
     print(f"a Verlet step: {one * 1e3:.2f} ms in one loop, {nested * 1e3:.2f} ms in a loop in "
           f"a loop ({nested / one:.1f}x)")  # fmt: skip
 
+    for method in ("vectorized", bayes.chain_method(2)):
+        time_nuts(model, y, method)
+
+
+def time_nuts(model, y, method: str) -> None:
+    """One fit as `palpate.analysis.bayes.fit` runs it, its chains run by ``method``; the
+    steps the wall waits for: each iteration's longer tree where the chains run in one program
+    ("vectorized"), the chain with more steps where they run apart."""
     mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=500, num_samples=500,
-                num_chains=2, chain_method="vectorized", progress_bar=False)  # fmt: skip
+                num_chains=2, chain_method=method, progress_bar=False)  # fmt: skip
+
+    def waited(steps):
+        return steps.max(0) if method == "vectorized" else steps[steps.sum(1).argmax()]
+
     start = time.perf_counter()
     mcmc.warmup(jax.random.PRNGKey(0), y, extra_fields=("num_steps",), collect_warmup=True)
-    warmup_steps = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).max(0)
+    warmup_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
     warmup = time.perf_counter() - start
     start = time.perf_counter()
     mcmc.run(jax.random.PRNGKey(1), y, extra_fields=("num_steps",))
-    sample_steps = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).max(0)
+    sample_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
     sampling = time.perf_counter() - start
     windows = warmup_steps.reshape(-1, 50).sum(1)
-    print(f"NUTS, 2 chains vectorised (a step: the longer chain's), {warmup + sampling:.0f} s:")
+    print(f"NUTS, 2 chains {method}, {warmup + sampling:.0f} s:")
     print(f"  warmup {warmup:.0f} s (compilation included), {warmup_steps.sum()} steps; by 50 "
           f"iterations: {' '.join(str(int(w)) for w in windows)}")  # fmt: skip
     print(f"  sampling {sampling:.0f} s (compilation included), {sample_steps.sum()} steps, "

@@ -689,14 +689,19 @@ def _add_bayes_argument(parser) -> None:
     )
 
 
-def _share_compilations() -> None:
+def _configure_jax() -> None:
     """A command's programs are served from JAX's persistent cache where an earlier command
-    compiled them (the experiment's, a few seconds each)."""
+    compiled them (the experiment's, a few seconds each), and the CPU is a device a core, so
+    the Bayesian comparison's chains run in parallel (`palpate.analysis.bayes.chain_method`);
+    the rest of palpate runs on the first and shares cores by threads, as before."""
     import jax
 
+    from palpate.cores import usable_cores
     from palpate.io.datasets import compilation_cache_dir
 
     jax.config.update("jax_compilation_cache_dir", compilation_cache_dir())
+    with contextlib.suppress(RuntimeError):  # JAX already ran in this process: its devices stay
+        jax.config.update("jax_num_cpu_devices", usable_cores())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -704,7 +709,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not 0 <= getattr(args, "seed", 0) < 2**32:  # every command's --seed, before any work
             raise ValueError(f"--seed must be in [0, 2**32), got {args.seed}")
-        _share_compilations()
+        _configure_jax()
         args.run(args)
     except (ValueError, OSError, RuntimeError, ImportError) as error:
         print(f"palpate: error: {error}", file=sys.stderr)

@@ -32,6 +32,7 @@ def _compiled_once(tmp_path_factory):
     cache.mkdir(exist_ok=True)
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
     jax.config.update("jax_compilation_cache_dir", str(cache))
+    jax.devices()  # the backends start here, one CPU device, whatever a test's `main` asks for
 
 
 @pytest.fixture(autouse=True, scope="session")

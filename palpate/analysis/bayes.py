@@ -60,6 +60,7 @@ __all__ = [
     "Candidate",
     "Comparison",
     "MODEL",
+    "chain_method",
     "ErrorDistribution",
     "compare_strategies",
     "error_model",
@@ -208,14 +209,19 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
         progress: bool = False, coords=None):  # fmt: skip
     """NUTS on `error_model` for ``y`` ``[strategy, threshold, run]``: an ArviZ InferenceData
     with the posterior, the observed data, the divergences and, per run, the log-likelihood
-    ``y_run`` ``[chain, draw, threshold, run]`` (`run_log_likelihood`) that LOO leaves out."""
+    ``y_run`` ``[chain, draw, threshold, run]`` (`run_log_likelihood`) that LOO leaves out.
+
+    The chains run in parallel where JAX has a device for each (on a CPU: the ``palpate``
+    command makes one a core; in Python, ``jax.config.update("jax_num_cpu_devices", n)``
+    before JAX's first operation), else one after another (`chain_method`)."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
         raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
     key = jax.random.PRNGKey(0) if key is None else key
     model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
     mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=num_warmup,
-                num_samples=num_samples, num_chains=num_chains, chain_method="vectorized",
+                num_samples=num_samples, num_chains=num_chains,
+                chain_method=chain_method(num_chains),
                 progress_bar=progress)  # fmt: skip
     mcmc.run(key, jnp.asarray(y), extra_fields=("diverging",))
     samples = jax.tree.map(np.asarray, mcmc.get_samples(group_by_chain=True))
@@ -238,6 +244,15 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     )  # fmt: skip
     idata.attrs["candidate"] = repr(candidate)
     return idata
+
+
+def chain_method(num_chains: int) -> str:
+    """numpyro's ``chain_method`` for `fit`: "parallel", a device a chain, where there are
+    enough, else "sequential". Never "vectorized": the two chains' steps in one program took
+    2.7 times as long on two cores as on two devices, and 1.3 times as long as one after the
+    other on one (a tree waits for the deeper chain's, and XLA's loops run wider;
+    docs/performance.md)."""
+    return "parallel" if jax.local_device_count() >= num_chains else "sequential"
 
 
 def _site_shape(name: str, shape, squeeze: bool = False) -> tuple:
