@@ -5,6 +5,7 @@ import re
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pandas as pd
 import pytest
@@ -368,8 +369,6 @@ def test_the_command_gives_each_core_a_device_for_the_chains():
     )  # fmt: skip
     devices, cores, method = child.stdout.split()
     assert devices == cores and method == ("parallel" if int(cores) >= 2 else "sequential")
-    import jax
-
     jax.numpy.zeros(1)  # JAX has run here
     _configure_jax()
     assert jax.local_device_count() == 1 and bayes.chain_method(2) == "sequential"
