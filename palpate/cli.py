@@ -691,15 +691,18 @@ def _add_bayes_argument(parser) -> None:
 
 def _configure_jax() -> None:
     """A command's programs are served from JAX's persistent cache where an earlier command
-    compiled them (the experiment's, a few seconds each), and the CPU is a device a core, so
-    the Bayesian comparison's chains run in parallel (`palpate.analysis.bayes.chain_method`);
-    the rest of palpate runs on the first and shares cores by threads, as before."""
+    compiled them (the experiment's, a few seconds each; every one, not only those over JAX's
+    default second: a NUTS fit's many small ones cost it 4-6 s a run), and the CPU is a device
+    a core, so the Bayesian comparison's chains run in parallel
+    (`palpate.analysis.bayes.chain_method`); the rest of palpate runs on the first and shares
+    cores by threads, as before."""
     import jax
 
     from palpate.cores import usable_cores
     from palpate.io.datasets import compilation_cache_dir
 
     jax.config.update("jax_compilation_cache_dir", compilation_cache_dir())
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     with contextlib.suppress(RuntimeError):  # JAX already ran in this process: its devices stay
         jax.config.update("jax_num_cpu_devices", usable_cores())
 
