@@ -35,7 +35,7 @@ from numpyro.infer.util import initialize_model
 
 from palpate.analysis import bayes
 from palpate.analysis.statistics import run_means
-from palpate.cores import usable_cores
+from palpate.cores import a_cpu_device_a_core
 from palpate.io.results import load_results
 
 SHAPE = (3, 21, 100)
@@ -78,7 +78,7 @@ def main() -> None:
     parser.add_argument("--results", help="a results.nc (default: run means drawn from the model)")
     parser.add_argument("--value", default="angle_error_deg", choices=sorted(bayes.TYPICAL))
     args = parser.parse_args()
-    jax.config.update("jax_num_cpu_devices", usable_cores())  # as the palpate command does
+    a_cpu_device_a_core()  # as the palpate command does
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()}), "
           f"{jax.local_device_count()} of them")  # fmt: skip
     y = jnp.asarray(run_means_of(args))

@@ -698,13 +698,12 @@ def _configure_jax() -> None:
     cores by threads, as before."""
     import jax
 
-    from palpate.cores import usable_cores
+    from palpate.cores import a_cpu_device_a_core
     from palpate.io.datasets import compilation_cache_dir
 
     jax.config.update("jax_compilation_cache_dir", compilation_cache_dir())
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    with contextlib.suppress(RuntimeError):  # JAX already ran in this process: its devices stay
-        jax.config.update("jax_num_cpu_devices", usable_cores())
+    a_cpu_device_a_core()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,7 +13,7 @@ import xarray as xr
 
 from palpate.analysis import bayes, calibration
 from palpate.analysis.calibration import CALIBRATION_THRESHOLDS
-from palpate.cli import _configure_jax, build_parser, main
+from palpate.cli import build_parser, main
 from palpate.io import datasets
 from palpate.io.session import read_session
 from tests.analysis.synthetic import calibration_curves
@@ -358,8 +358,8 @@ def test_every_command_refuses_bad_input_in_one_line(tmp_path, capsys):
 
 def test_the_command_gives_each_core_a_device_for_the_chains():
     """Before JAX's first operation the command makes the CPU a device a core, so the Bayesian
-    comparison's chains run in parallel; in a process where JAX already ran (this one) the
-    devices stay as they were and the chains run one after another."""
+    comparison's chains run in parallel; in this process, where JAX already ran, the chains run
+    one after another."""
     child = subprocess.run(
         [sys.executable, "-c", "from palpate.cli import _configure_jax; _configure_jax();"
          "import jax; from palpate.analysis.bayes import chain_method;"
@@ -369,6 +369,4 @@ def test_the_command_gives_each_core_a_device_for_the_chains():
     )  # fmt: skip
     devices, cores, method = child.stdout.split()
     assert devices == cores and method == ("parallel" if int(cores) >= 2 else "sequential")
-    jax.numpy.zeros(1)  # JAX has run here
-    _configure_jax()
     assert jax.local_device_count() == 1 and bayes.chain_method(2) == "sequential"

@@ -4,9 +4,10 @@ import os
 import subprocess
 import sys
 
+import jax
 import pytest
 
-from palpate.cores import usable_cores
+from palpate.cores import a_cpu_device_a_core, usable_cores
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity on this OS")
@@ -18,3 +19,8 @@ def test_usable_cores_follow_the_affinity():
         capture_output=True, text=True, check=True,
     )  # fmt: skip
     assert pinned.stdout.strip() == "1"
+
+
+def test_the_devices_stay_once_jax_has_run():
+    jax.numpy.zeros(1)  # JAX has run here
+    assert not a_cpu_device_a_core() and jax.local_device_count() == 1

@@ -250,8 +250,8 @@ def chain_method(num_chains: int) -> str:
     """numpyro's ``chain_method`` for `fit`: "parallel", a device a chain, where there are
     enough, else "sequential". Never "vectorized": the two chains' steps in one program took
     2.7 times as long on two cores as on two devices, and 1.3 times as long as one after the
-    other on one (a tree waits for the deeper chain's, and XLA's loops run wider;
-    docs/performance.md)."""
+    other on one (a tree waits for the deeper chain's, and XLA's loops run over
+    both chains' arrays; docs/performance.md)."""
     return "parallel" if jax.local_device_count() >= num_chains else "sequential"
 
 
