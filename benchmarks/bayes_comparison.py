@@ -6,9 +6,10 @@
   samplers run them (a step inside the sampling loop and the tree's loop);
 - one fit as `palpate.analysis.bayes.fit` runs it (2 chains, 500 warmup and 500 draws), its
   chains vectorised in one program and as `palpate.analysis.bayes.chain_method` runs them (in
-  parallel, a CPU device a core, as the ``palpate`` command sets JAX up): its time, the
-  leapfrog steps of warmup by window of 50 iterations and of sampling, and the time a step
-  takes.
+  parallel, a CPU device a core, as the ``palpate`` command sets JAX up), and the latter from
+  numpyro's default start (uniform within 2 of 0, the identity as first mass matrix) in place
+  of `palpate.analysis.bayes.starting_point`: its time, the leapfrog steps of warmup by window
+  of 50 iterations and of sampling, and the time a step takes.
 
 The data are run means drawn from the model itself, at the report's shape (3 strategies x 21
 thresholds x 100 runs) and at parameters like the default report's angle errors (a Gamma mean of
@@ -92,22 +93,28 @@ def main() -> None:
     print(f"a Verlet step: {one * 1e3:.2f} ms in one loop, {nested * 1e3:.2f} ms in a loop in "
           f"a loop ({nested / one:.1f}x)")  # fmt: skip
 
-    for method in ("vectorized", bayes.chain_method(2)):
-        time_nuts(model, y, method)
+    start = bayes.starting_point(y, high, typical, bayes.MODEL, jax.random.PRNGKey(2), 2)
+    for method, begin in (("vectorized", start), (bayes.chain_method(2), None),
+                          (bayes.chain_method(2), start)):  # fmt: skip
+        time_nuts(model, y, method, begin)
 
 
-def time_nuts(model, y, method: str) -> None:
-    """One fit as `palpate.analysis.bayes.fit` runs it, its chains run by ``method``; the
+def time_nuts(model, y, method: str, start) -> None:
+    """One fit as `palpate.analysis.bayes.fit` runs it, its chains run by ``method`` from
+    ``start`` (`palpate.analysis.bayes.starting_point`'s, or None: numpyro's default); the
     steps the wall waits for: each iteration's longer tree where the chains run in one program
     ("vectorized"), the chain with more steps where they run apart."""
-    mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=500, num_samples=500,
-                num_chains=2, chain_method=method, progress_bar=False)  # fmt: skip
+    init_params, inverse_mass = (None, None) if start is None else start
+    mcmc = MCMC(NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass),
+                num_warmup=500, num_samples=500, num_chains=2, chain_method=method,
+                progress_bar=False)  # fmt: skip
 
     def waited(steps):
         return steps.max(0) if method == "vectorized" else steps[steps.sum(1).argmax()]
 
     start = time.perf_counter()
-    mcmc.warmup(jax.random.PRNGKey(0), y, extra_fields=("num_steps",), collect_warmup=True)
+    mcmc.warmup(jax.random.PRNGKey(0), y, init_params=init_params, extra_fields=("num_steps",),
+                collect_warmup=True)  # fmt: skip
     warmup_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
     warmup = time.perf_counter() - start
     start = time.perf_counter()
@@ -115,7 +122,8 @@ def time_nuts(model, y, method: str) -> None:
     sample_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
     sampling = time.perf_counter() - start
     windows = warmup_steps.reshape(-1, 50).sum(1)
-    print(f"NUTS, 2 chains {method}, {warmup + sampling:.0f} s:")
+    begin = "numpyro's default start" if start is None else "palpate's start"
+    print(f"NUTS, 2 chains {method}, {begin}, {warmup + sampling:.0f} s:")
     print(f"  warmup {warmup:.0f} s (compilation included), {warmup_steps.sum()} steps; by 50 "
           f"iterations: {' '.join(str(int(w)) for w in windows)}")  # fmt: skip
     print(f"  sampling {sampling:.0f} s (compilation included), {sample_steps.sum()} steps, "

@@ -45,9 +45,12 @@ import numpy as np
 import numpyro
 import numpyro.distributions as dist
 import pandas as pd
+import scipy.special
 import xarray as xr
+from jax.flatten_util import ravel_pytree
 from numpyro.distributions import constraints
 from numpyro.infer import MCMC, NUTS, Predictive
+from numpyro.infer.util import unconstrain_fn
 
 from palpate.analysis.statistics import run_means
 from palpate.models.classes import ClassSpace
@@ -69,6 +72,7 @@ __all__ = [
     "import_arviz",
     "posterior_predictive_check",
     "run_log_likelihood",
+    "starting_point",
 ]
 
 ROPES = {"angle_error_deg": 0.5, "position_error_mm": 0.1}
@@ -213,17 +217,20 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
 
     The chains run in parallel where JAX has a device for each (on a CPU: the ``palpate``
     command makes one a core; in Python, ``jax.config.update("jax_num_cpu_devices", n)``
-    before JAX's first operation), else one after another (`chain_method`)."""
+    before JAX's first operation), else one after another (`chain_method`). They start, and
+    warmup adapts its mass matrix from, where the data put them (`starting_point`)."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
         raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
     key = jax.random.PRNGKey(0) if key is None else key
+    key_start, key_run = jax.random.split(key)
     model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
-    mcmc = MCMC(NUTS(model, target_accept_prob=0.9), num_warmup=num_warmup,
-                num_samples=num_samples, num_chains=num_chains,
+    start, inverse_mass = starting_point(y, high, typical, candidate, key_start, num_chains)
+    mcmc = MCMC(NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass),
+                num_warmup=num_warmup, num_samples=num_samples, num_chains=num_chains,
                 chain_method=chain_method(num_chains),
                 progress_bar=progress)  # fmt: skip
-    mcmc.run(key, jnp.asarray(y), extra_fields=("diverging",))
+    mcmc.run(key_run, jnp.asarray(y), init_params=start, extra_fields=("diverging",))
     samples = jax.tree.map(np.asarray, mcmc.get_samples(group_by_chain=True))
     flat = {k: v.reshape(-1, *v.shape[2:]) for k, v in samples.items()}
     loglik = run_log_likelihood(flat, y, high, candidate).reshape(num_chains, num_samples,
@@ -244,6 +251,52 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     )  # fmt: skip
     idata.attrs["candidate"] = repr(candidate)
     return idata
+
+
+def starting_point(y, high: float, typical: float, candidate: Candidate, key,
+                   num_chains: int):  # fmt: skip
+    """Where `fit`'s chains start, ``{site: [chain, *site shape]}`` in the unconstrained space,
+    and the sampler's first (diagonal) inverse mass matrix, a flat array in numpyro's order.
+
+    Each strategy-threshold's positive run means give a Gamma by moments (mean ``m``, shape
+    ``k``, ``n`` of them): ``log_mean`` starts at ``log m`` with variance ``1 / (k n + 1/4)``
+    (the Gamma's information on its log mean, and the prior's), ``concentration`` at ``k`` with
+    ``1 / (n (k^2 psi'(k) - k) + 1)`` (on its log); ``zero`` at the fraction of zeros, ``lost``
+    at 2 %, ``lost_where`` at 1/2, ``tau`` at 0.3 and the run effects at 0, each with variance 1.
+    A chain starts uniformly within two standard deviations of that point (numpyro's default
+    start, uniform within 2 of 0, centred and scaled), so the chains still start apart.
+
+    Why: with the identity as mass matrix, the step size fits the narrowest scale (a log mean's,
+    a few hundredths) and warmup's first 100 iterations took two thirds of its steps; and a
+    chain started at random could sit in a lost component that takes most runs (``lost`` near
+    1, the Gamma on a few small errors) until the windows that set the mass matrix had begun.
+    """
+    y = np.asarray(y, np.float32)
+    s, t, r = y.shape
+    positive = y > 0
+    n = positive.sum(-1, keepdims=True)
+    m = np.where(n > 0, np.where(positive, y, 0).sum(-1, keepdims=True) / np.maximum(n, 1),
+                 typical)  # fmt: skip
+    var = np.where(positive, (y - m) ** 2, 0).sum(-1, keepdims=True) / np.maximum(n - 1, 1)
+    k = np.where(n > 1, np.clip(m**2 / np.maximum(var, 1e-12), 0.5, 100.0), 1.0)
+    cell = (s, t, 1)
+    centre = {"log_mean": np.log(m), "concentration": k, "zero": (r - n + 0.5) / (r + 1)}
+    shape_information = k**2 * scipy.special.polygamma(1, k) - k  # a run mean's, on log k
+    variance = {"log_mean": 1 / (k * n + 0.25), "concentration": 1 / (n * shape_information + 1)}
+    if candidate.lost:
+        centre |= {"lost": np.full(cell, 0.02), "lost_where": np.full(cell, 0.5)}
+    if candidate.paired:
+        centre |= {"tau": np.full((t, 1), 0.3), "z": np.zeros((t, r))}
+    model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
+    values = {name: jnp.asarray(v, jnp.float32) for name, v in centre.items()}
+    centre = unconstrain_fn(model, (jnp.asarray(y),), {}, values)
+    scale = {name: jnp.sqrt(jnp.broadcast_to(variance.get(name, 1.0), value.shape)).astype(
+                 jnp.float32) for name, value in centre.items()}  # fmt: skip
+    keys = dict(zip(sorted(centre), jax.random.split(key, len(centre)), strict=True))
+    start = {name: value + scale[name] * jax.random.uniform(
+                 keys[name], (num_chains, *value.shape), minval=-2.0, maxval=2.0)
+             for name, value in centre.items()}  # fmt: skip
+    return start, ravel_pytree(jax.tree.map(jnp.square, scale))[0]
 
 
 def chain_method(num_chains: int) -> str:

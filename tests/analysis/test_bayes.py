@@ -1,17 +1,23 @@
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import integrate, stats
+from jax.flatten_util import ravel_pytree
+from numpyro.infer.util import initialize_model
+from scipy import integrate, special, stats
 
 from palpate.analysis.bayes import (
     CANDIDATES,
     Candidate,
     ErrorDistribution,
     compare_strategies,
+    error_model,
     highest_errors,
     posterior_predictive_check,
     run_log_likelihood,
+    starting_point,
 )
 from tests.analysis.synthetic import FACTORS, LOST_FAR, true_difference
 
@@ -31,6 +37,35 @@ def test_the_error_distribution_is_normalised_and_has_its_mean():
         assert float((draws == 0).mean()) == pytest.approx(0.9 * 0.2, abs=0.005)
         far = stats.beta(2 * where, 2 * (1 - where)).sf(40 / HIGH)  # the gamma stays below 40
         assert float((draws > 40).mean()) == pytest.approx(0.1 * far, abs=0.005)
+
+
+@pytest.mark.parametrize("candidate", list(CANDIDATES.values()))
+def test_the_chains_start_by_the_data_apart_in_numpyros_layout(candidate):
+    rng = np.random.default_rng(1)
+    y = rng.gamma(4.0, 2.5, (2, 3, 50)).astype(np.float32)  # [strategy, threshold, run]
+    y[0, 1, :10] = 0.0  # ten runs without an error
+    start, inverse_mass = starting_point(y, HIGH, 10.0, candidate, jax.random.PRNGKey(0), 2)
+    model = partial(error_model, shape=y.shape, high=HIGH, typical=10.0, candidate=candidate)
+    sites = initialize_model(jax.random.PRNGKey(0), model, model_args=(jnp.asarray(y),))
+    flat, unravel = ravel_pytree(sites.param_info.z)
+    assert {k: v.shape for k, v in start.items()} == {
+        k: (2, *v.shape) for k, v in sites.param_info.z.items()
+    }
+    assert inverse_mass.shape == flat.shape
+    variance = unravel(inverse_mass)
+    kept = y[0, 1, 10:]  # the cell with zeros: 40 positive run means
+    k = kept.mean() ** 2 / kept.var(ddof=1)
+    expected = {"log_mean": (np.log(kept.mean()), 1 / (40 * k + 0.25)),
+                "concentration": (np.log(k), 1 / (40 * (k**2 * special.polygamma(1, k) - k) + 1)),
+                "zero": (special.logit(10.5 / 51), 1.0)}  # fmt: skip
+    for name, (centre, var) in expected.items():
+        assert float(variance[name][0, 1, 0]) == pytest.approx(var, rel=1e-4)
+        offset = np.abs(np.asarray(start[name][:, 0, 1, 0]) - centre)
+        assert (offset <= 2 * np.sqrt(var) + 1e-5).all() and offset[0] != offset[1]
+    if candidate.paired:  # run effects start apart, within numpyro's default radius of 0
+        z = np.asarray(start["z"])
+        assert (np.abs(z) <= 2).all() and not np.allclose(z[0], z[1])
+    assert np.isfinite(sites.potential_fn(jax.tree.map(lambda v: v[0], start)))
 
 
 def test_the_run_likelihood_integrates_the_run_effect_out():
