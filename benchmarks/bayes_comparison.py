@@ -104,6 +104,8 @@ def time_nuts(model, y, method: str, start) -> None:
     ``start`` (`palpate.analysis.bayes.starting_point`'s, or None: numpyro's default); the
     steps the wall waits for: each iteration's longer tree where the chains run in one program
     ("vectorized"), the chain with more steps where they run apart."""
+    jax.clear_caches()  # each compiles its programs afresh: the times compare
+    begin = "numpyro's default start" if start is None else "palpate's start"
     init_params, inverse_mass = (None, None) if start is None else start
     mcmc = MCMC(NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass),
                 num_warmup=500, num_samples=500, num_chains=2, chain_method=method,
@@ -112,17 +114,16 @@ def time_nuts(model, y, method: str, start) -> None:
     def waited(steps):
         return steps.max(0) if method == "vectorized" else steps[steps.sum(1).argmax()]
 
-    start = time.perf_counter()
+    begun = time.perf_counter()
     mcmc.warmup(jax.random.PRNGKey(0), y, init_params=init_params, extra_fields=("num_steps",),
                 collect_warmup=True)  # fmt: skip
     warmup_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
-    warmup = time.perf_counter() - start
-    start = time.perf_counter()
+    warmup = time.perf_counter() - begun
+    begun = time.perf_counter()
     mcmc.run(jax.random.PRNGKey(1), y, extra_fields=("num_steps",))
     sample_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
-    sampling = time.perf_counter() - start
+    sampling = time.perf_counter() - begun
     windows = warmup_steps.reshape(-1, 50).sum(1)
-    begin = "numpyro's default start" if start is None else "palpate's start"
     print(f"NUTS, 2 chains {method}, {begin}, {warmup + sampling:.0f} s:")
     print(f"  warmup {warmup:.0f} s (compilation included), {warmup_steps.sum()} steps; by 50 "
           f"iterations: {' '.join(str(int(w)) for w in windows)}")  # fmt: skip
