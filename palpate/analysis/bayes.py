@@ -217,8 +217,8 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
 
     The chains run in parallel where JAX has a device for each (on a CPU: the ``palpate``
     command makes one a core; in Python, ``jax.config.update("jax_num_cpu_devices", n)``
-    before JAX's first operation), else one after another (`chain_method`). They start, and
-    warmup adapts its mass matrix from, where the data put them (`starting_point`)."""
+    before JAX's first operation), else one after another (`chain_method`). They start by the
+    data's moments, with a first mass matrix from them (`starting_point`)."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
         raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
