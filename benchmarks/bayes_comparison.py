@@ -93,10 +93,10 @@ def main() -> None:
     print(f"a Verlet step: {one * 1e3:.2f} ms in one loop, {nested * 1e3:.2f} ms in a loop in "
           f"a loop ({nested / one:.1f}x)")  # fmt: skip
 
-    start = bayes.starting_point(y, high, typical, bayes.MODEL, jax.random.PRNGKey(2), 2)
-    for method, begin in (("vectorized", start), (bayes.chain_method(2), None),
-                          (bayes.chain_method(2), start)):  # fmt: skip
-        time_nuts(model, y, method, begin)
+    ours = bayes.starting_point(y, high, typical, bayes.MODEL, jax.random.PRNGKey(2), 2)
+    for method, start in (("vectorized", ours), (bayes.chain_method(2), None),
+                          (bayes.chain_method(2), ours)):  # fmt: skip
+        time_nuts(model, y, method, start)
 
 
 def time_nuts(model, y, method: str, start) -> None:
@@ -105,7 +105,7 @@ def time_nuts(model, y, method: str, start) -> None:
     steps the wall waits for: each iteration's longer tree where the chains run in one program
     ("vectorized"), the chain with more steps where they run apart."""
     jax.clear_caches()  # each compiles its programs afresh: the times compare
-    begin = "numpyro's default start" if start is None else "palpate's start"
+    label = "numpyro's default start" if start is None else "palpate's start"
     init_params, inverse_mass = (None, None) if start is None else start
     mcmc = MCMC(NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass),
                 num_warmup=500, num_samples=500, num_chains=2, chain_method=method,
@@ -124,7 +124,7 @@ def time_nuts(model, y, method: str, start) -> None:
     sample_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
     sampling = time.perf_counter() - begun
     windows = warmup_steps.reshape(-1, 50).sum(1)
-    print(f"NUTS, 2 chains {method}, {begin}, {warmup + sampling:.0f} s:")
+    print(f"NUTS, 2 chains {method}, {label}, {warmup + sampling:.0f} s:")
     print(f"  warmup {warmup:.0f} s (compilation included), {warmup_steps.sum()} steps; by 50 "
           f"iterations: {' '.join(str(int(w)) for w in windows)}")  # fmt: skip
     print(f"  sampling {sampling:.0f} s (compilation included), {sample_steps.sum()} steps, "
