@@ -4,8 +4,11 @@
 - the potential's value and gradient in one loop of steps (velocity Verlet), the bound a
   sampler's step could reach, and the same steps in a loop nested in a loop, as numpyro's
   samplers run them (a step inside the sampling loop and the tree's loop);
-- one fit as `palpate.analysis.bayes.fit` runs it (2 chains, 500 warmup and 500 draws), its
-  chains vectorised in one program and as `palpate.analysis.bayes.chain_method` runs them (in
+- `palpate.analysis.bayes.fit` itself (2 chains, 500 warmup and 500 draws), twice: its first
+  call compiles its programs, its second finds them compiled (as the report's second error
+  does: the data and scales are the programs' arguments);
+- the same fit by numpyro's ``MCMC`` (as `fit` ran it until its own programs), its chains
+  vectorised in one program and as `palpate.analysis.bayes.chain_method` runs them (in
   parallel, a CPU device a core, as the ``palpate`` command sets JAX up), and the latter from
   numpyro's default start (uniform within 2 of 0, the identity as first mass matrix) in place
   of `palpate.analysis.bayes.starting_point`: its time, the leapfrog steps of warmup by window
@@ -93,6 +96,12 @@ def main() -> None:
     print(f"a Verlet step: {one * 1e3:.2f} ms in one loop, {nested * 1e3:.2f} ms in a loop in "
           f"a loop ({nested / one:.1f}x)")  # fmt: skip
 
+    for call in ("first", "second"):
+        begun = time.perf_counter()
+        bayes.fit(y, high, typical, key=jax.random.PRNGKey(2))
+        print(f"bayes.fit, its {call} call: {time.perf_counter() - begun:.0f} s"
+              + (" (compilation included)" if call == "first" else ""))  # fmt: skip
+
     ours = bayes.starting_point(y, high, typical, bayes.MODEL, jax.random.PRNGKey(2), 2)
     for method, start in (("vectorized", ours), (bayes.chain_method(2), None),
                           (bayes.chain_method(2), ours)):  # fmt: skip
@@ -100,10 +109,11 @@ def main() -> None:
 
 
 def time_nuts(model, y, method: str, start) -> None:
-    """One fit as `palpate.analysis.bayes.fit` runs it, its chains run by ``method`` from
-    ``start`` (`palpate.analysis.bayes.starting_point`'s, or None: numpyro's default); the
-    steps the wall waits for: each iteration's longer tree where the chains run in one program
-    ("vectorized"), the chain with more steps where they run apart."""
+    """One fit by numpyro's ``MCMC``, as `palpate.analysis.bayes.fit` ran it, its chains run
+    by ``method`` from ``start`` (`palpate.analysis.bayes.starting_point`'s, or None:
+    numpyro's default); the steps the wall waits for: each iteration's longer tree where the
+    chains run in one program ("vectorized"), the chain with more steps where they run
+    apart."""
     jax.clear_caches()  # each compiles its programs afresh: the times compare
     label = "numpyro's default start" if start is None else "palpate's start"
     init_params, inverse_mass = (None, None) if start is None else start
@@ -124,7 +134,7 @@ def time_nuts(model, y, method: str, start) -> None:
     sample_steps = waited(np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]))
     sampling = time.perf_counter() - begun
     windows = warmup_steps.reshape(-1, 50).sum(1)
-    print(f"NUTS, 2 chains {method}, {label}, {warmup + sampling:.0f} s:")
+    print(f"numpyro's MCMC, 2 chains {method}, {label}, {warmup + sampling:.0f} s:")
     print(f"  warmup {warmup:.0f} s (compilation included), {warmup_steps.sum()} steps; by 50 "
           f"iterations: {' '.join(str(int(w)) for w in windows)}")  # fmt: skip
     print(f"  sampling {sampling:.0f} s (compilation included), {sample_steps.sum()} steps, "

@@ -49,8 +49,9 @@ import scipy.special
 import xarray as xr
 from jax.flatten_util import ravel_pytree
 from numpyro.distributions import constraints
-from numpyro.infer import MCMC, NUTS, Predictive
+from numpyro.infer import NUTS, Predictive
 from numpyro.infer.util import unconstrain_fn
+from tqdm.auto import tqdm
 
 from palpate.analysis.statistics import run_means
 from palpate.models.classes import ClassSpace
@@ -218,20 +219,28 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     The chains run in parallel where JAX has a device for each (on a CPU: the ``palpate``
     command makes one a core; in Python, ``jax.config.update("jax_num_cpu_devices", n)``
     before JAX's first operation), else one after another (`chain_method`). They start by the
-    data's moments, with a first mass matrix from them (`starting_point`)."""
+    data's moments, with a first mass matrix from them (`starting_point`). ``progress``: a
+    progress bar."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
         raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
     key = jax.random.PRNGKey(0) if key is None else key
     key_start, key_run = jax.random.split(key)
-    model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
     start, inverse_mass = starting_point(y, high, typical, candidate, key_start, num_chains)
-    mcmc = MCMC(NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass),
-                num_warmup=num_warmup, num_samples=num_samples, num_chains=num_chains,
-                chain_method=chain_method(num_chains),
-                progress_bar=progress)  # fmt: skip
-    mcmc.run(key_run, jnp.asarray(y), init_params=start, extra_fields=("diverging",))
-    samples = jax.tree.map(np.asarray, mcmc.get_samples(group_by_chain=True))
+    method = chain_method(num_chains)
+    data = (jnp.asarray(y), jnp.float32(high), jnp.float32(typical))
+    state = _BEGIN[method](jax.random.split(key_run, num_chains), start, inverse_mass, *data,
+                           candidate, num_warmup)  # fmt: skip
+    total, kept = num_warmup + num_samples, []
+    with tqdm(total=total, desc=f"NUTS, {num_chains} chains", unit="it", disable=not progress,
+              leave=False) as bar:  # fmt: skip
+        for done in range(0, total, PROGRESS_EVERY):
+            length = min(PROGRESS_EVERY, total - done)
+            state, drawn = _ITERATE[method](state, *data, candidate, num_warmup, length)
+            first = max(num_warmup - done, 0)  # of this call's iterations, the first drawn
+            kept.append(jax.tree.map(lambda x, first=first: np.asarray(x)[:, first:], drawn))
+            bar.update(length)
+    samples, diverging = jax.tree.map(lambda *x: np.concatenate(x, axis=1), *kept)
     flat = {k: v.reshape(-1, *v.shape[2:]) for k, v in samples.items()}
     loglik = run_log_likelihood(flat, y, high, candidate).reshape(num_chains, num_samples,
                                                                   *y.shape[1:])  # fmt: skip
@@ -239,7 +248,6 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
             "y": ["strategy", "threshold", "run"], "y_run": ["threshold", "run"]}  # fmt: skip
     posterior = {k: v.reshape(num_chains, num_samples, *_site_shape(k, y.shape, squeeze=True))
                  for k, v in samples.items()}  # fmt: skip
-    diverging = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["diverging"])
     az = import_arviz()
     idata = az.from_dict(
         posterior=posterior,
@@ -251,6 +259,60 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     )  # fmt: skip
     idata.attrs["candidate"] = repr(candidate)
     return idata
+
+
+PROGRESS_EVERY = 50
+"""Iterations in one call of a fit's program: its progress bar moves by these (a callback in
+the program would report each iteration, but JAX's persistent cache keeps no program with one:
+each run would compile its NUTS afresh, 20 s a report)."""
+
+
+def _kernel(y, high, typical, candidate: Candidate, inverse_mass=None) -> tuple:
+    """NUTS on `error_model` for ``y``, and the model's arguments: the data and the scales are
+    the programs' arguments, not their constants, so the programs compiled for one error serve
+    the other (numpyro's ``MCMC`` traced, lowered and initialised afresh at each run)."""
+    model = partial(error_model, shape=y.shape, candidate=candidate)
+    kernel = NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass)
+    return kernel, ((y,), {"high": high, "typical": typical})
+
+
+def _begin(key, start, inverse_mass, y, high, typical, candidate: Candidate, num_warmup: int):
+    """A chain's first state (numpyro's ``HMCState``) at ``start``, warmup to come."""
+    kernel, (args, kwargs) = _kernel(y, high, typical, candidate, inverse_mass)
+    return kernel.init(key, num_warmup, start, args, kwargs)
+
+
+def _iterate(state, y, high, typical, candidate: Candidate, num_warmup: int, length: int):
+    """``length`` NUTS iterations of a chain from ``state``: the last state, and each
+    iteration's draw (constrained, with ``mean``) ``{site: [iteration, *site shape]}`` and
+    whether it diverged ``[iteration]``."""
+    kernel, (args, kwargs) = _kernel(y, high, typical, candidate)
+    # numpyro's kernel sets its sampler up in `init`: traced apart for that alone, it adds
+    # nothing to this program; the adaptation goes on in `state`
+    jax.eval_shape(lambda: kernel.init(state.rng_key, num_warmup, state.z, args, kwargs))
+
+    def step(state, _):
+        state = kernel.sample(state, args, kwargs)
+        return state, (state.z, state.diverging)
+
+    state, (z, diverging) = jax.lax.scan(step, state, length=length)
+    return state, (jax.vmap(kernel.postprocess_fn(args, kwargs))(z), diverging)
+
+
+def _by_chain(fn, mapped: int, shared: int, static: tuple) -> dict:
+    """``fn`` for every chain, by `chain_method`: its first ``mapped`` arguments ``[chain,
+    ...]``, the next ``shared`` the same for all, then its ``static`` ones."""
+    in_axes = (0,) * mapped + (None,) * shared
+
+    def one_after_another(*args):
+        return jax.lax.map(lambda each: fn(*each, *args[mapped:]), args[:mapped])
+
+    return {"parallel": jax.pmap(fn, in_axes=in_axes, static_broadcasted_argnums=static),
+            "sequential": jax.jit(one_after_another, static_argnums=static)}  # fmt: skip
+
+
+_BEGIN = _by_chain(_begin, 2, 4, (6, 7))
+_ITERATE = _by_chain(_iterate, 1, 3, (4, 5, 6))
 
 
 def starting_point(y, high: float, typical: float, candidate: Candidate, key,
@@ -287,11 +349,19 @@ def starting_point(y, high: float, typical: float, candidate: Candidate, key,
         centre |= {"lost": np.full(cell, 0.02), "lost_where": np.full(cell, 0.5)}
     if candidate.paired:
         centre |= {"tau": np.full((t, 1), 0.3), "z": np.zeros((t, r))}
-    model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
-    values = {name: jnp.asarray(v, jnp.float32) for name, v in centre.items()}
-    centre = unconstrain_fn(model, (jnp.asarray(y),), {}, values)
-    scale = {name: jnp.sqrt(jnp.broadcast_to(variance.get(name, 1.0), value.shape)).astype(
-                 jnp.float32) for name, value in centre.items()}  # fmt: skip
+    scale = {name: np.sqrt(np.broadcast_to(variance.get(name, 1.0), value.shape), dtype=np.float32)
+             for name, value in centre.items()}  # fmt: skip
+    centre = {name: np.asarray(value, np.float32) for name, value in centre.items()}
+    return _spread(centre, scale, key, jnp.asarray(y), jnp.float32(high), jnp.float32(typical),
+                   candidate, num_chains)  # fmt: skip
+
+
+@partial(jax.jit, static_argnums=(6, 7))
+def _spread(centre, scale, key, y, high, typical, candidate: Candidate, num_chains: int):
+    """`starting_point`'s ``centre`` unconstrained and its chains spread about it, in one
+    program (unconstrain_fn's operations one by one took 0.6 s)."""
+    model = partial(error_model, shape=y.shape, candidate=candidate)
+    centre = unconstrain_fn(model, (y,), {"high": high, "typical": typical}, centre)
     keys = dict(zip(sorted(centre), jax.random.split(key, len(centre)), strict=True))
     start = {name: value + scale[name] * jax.random.uniform(
                  keys[name], (num_chains, *value.shape), minval=-2.0, maxval=2.0)
@@ -300,7 +370,7 @@ def starting_point(y, high: float, typical: float, candidate: Candidate, key,
 
 
 def chain_method(num_chains: int) -> str:
-    """numpyro's ``chain_method`` for `fit`: "parallel", a device a chain, where there are
+    """How `fit` runs its chains: "parallel", a device a chain, where there are
     enough, else "sequential". Never "vectorized": the two chains' steps in one program took
     2.7 times as long on two cores as on two devices, and 1.3 times as long as one after the
     other on one (a tree waits for the deeper chain's, and XLA's loops run over
@@ -342,14 +412,19 @@ def run_log_likelihood(samples: dict, y, high: float, candidate: Candidate,
     ``n_nodes`` are centred and scaled at the mean and s.d. of ``z``'s posterior draws, where
     the integrand is, so few nodes are exact to many digits.
     """
-    y = jnp.asarray(y, jnp.float32)
     draws = {k: jnp.asarray(v) for k, v in samples.items() if k != "mean"}
+    y = jnp.asarray(y, jnp.float32)
+    return np.asarray(_run_log_likelihood(draws, y, jnp.float32(high), candidate, n_nodes))
+
+
+@partial(jax.jit, static_argnums=(3, 4))
+def _run_log_likelihood(draws, y, high, candidate: Candidate, n_nodes: int):
     if not candidate.paired:
 
         def unpaired(params):
             return _observation(params, high, 0.0, candidate).log_prob(y).sum(-3)
 
-        return np.asarray(jax.lax.map(unpaired, draws, batch_size=16))
+        return jax.lax.map(unpaired, draws, batch_size=16)
     x, w = np.polynomial.hermite_e.hermegauss(n_nodes)  # weight exp(-x^2 / 2)
     x = x[:, None, None, None]
     centre = jnp.mean(draws["z"], 0)  # [t, r]
@@ -362,7 +437,7 @@ def run_log_likelihood(samples: dict, y, high: float, candidate: Candidate,
         log_p = _observation(params, high, params["tau"] * z, candidate).log_prob(y).sum(-3)
         return jax.nn.logsumexp(log_w[:, 0] + log_p, axis=0)
 
-    return np.asarray(jax.lax.map(paired, draws, batch_size=16))
+    return jax.lax.map(paired, draws, batch_size=16)
 
 
 def posterior_predictive_check(idata, candidate: Candidate, high: float, typical: float, *,
@@ -378,9 +453,9 @@ def posterior_predictive_check(idata, candidate: Candidate, high: float, typical
     """
     observed = idata.observed_data["y"]
     y = observed.values
-    model = partial(error_model, shape=y.shape, high=high, typical=typical, candidate=candidate)
     key = jax.random.PRNGKey(1) if key is None else key
-    replicated = np.asarray(Predictive(model, _draws(idata, y.shape, draws))(key)["y"])
+    replicated = np.asarray(_replicate(key, _draws(idata, y.shape, draws), jnp.float32(high),
+                                       jnp.float32(typical), candidate, y.shape))  # fmt: skip
     # over runs, then [..., threshold, strategy] as the table's rows run
     statistics = {
         "mean": lambda a: a.mean(-1).swapaxes(-1, -2),
@@ -399,6 +474,14 @@ def posterior_predictive_check(idata, candidate: Candidate, high: float, typical
     table["passes"] = ((table.p_mean >= low) & (table.p_mean <= high_q)
                        & (table.p_tail >= low) & (table.p_tail <= high_q))  # fmt: skip
     return table
+
+
+@partial(jax.jit, static_argnums=(4, 5))
+def _replicate(key, draws, high, typical, candidate: Candidate, shape) -> jax.Array:
+    """Run means ``[draw, *shape]`` replicated from posterior ``draws``, in one program (op by
+    op, 2 s a check)."""
+    model = partial(error_model, shape=shape, candidate=candidate)
+    return Predictive(model, draws)(key, high=high, typical=typical)["y"]
 
 
 class Comparison(NamedTuple):

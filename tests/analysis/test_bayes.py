@@ -1,3 +1,5 @@
+import subprocess
+import sys
 from functools import partial
 
 import jax
@@ -8,12 +10,14 @@ from jax.flatten_util import ravel_pytree
 from numpyro.infer.util import initialize_model
 from scipy import integrate, special, stats
 
+from palpate.analysis import bayes
 from palpate.analysis.bayes import (
     CANDIDATES,
     Candidate,
     ErrorDistribution,
     compare_strategies,
     error_model,
+    fit,
     highest_errors,
     posterior_predictive_check,
     run_log_likelihood,
@@ -66,6 +70,51 @@ def test_the_chains_start_by_the_data_apart_in_numpyros_layout(candidate):
         z = np.asarray(start["z"])
         assert (np.abs(z) <= 2).all() and not np.allclose(z[0], z[1])
     assert np.isfinite(sites.potential_fn(jax.tree.map(lambda v: v[0], start)))
+
+
+def test_a_fit_is_the_same_however_its_iterations_are_called(monkeypatch):
+    """`fit` runs its iterations PROGRESS_EVERY at a time, the chains' state carried from one
+    call to the next: other calls give the same draws, and warmup's are left out."""
+    y = np.random.default_rng(2).gamma(4.0, 2.5, (2, 2, 20)).astype(np.float32)
+    unpaired = CANDIDATES["unpaired, lost"]
+    settings = {"key": jax.random.PRNGKey(3), "num_warmup": 30, "num_samples": 20}
+    whole = fit(y, HIGH, 10.0, unpaired, **settings)  # one call of all 50
+    monkeypatch.setattr(bayes, "PROGRESS_EVERY", 25)  # warmup's end falls inside the second
+    split = fit(y, HIGH, 10.0, unpaired, progress=True, **settings)
+    assert whole.posterior.sizes == {"chain": 2, "draw": 20, "strategy": 2, "threshold": 2}
+    for name, draws in whole.posterior.items():
+        np.testing.assert_allclose(split.posterior[name], draws, rtol=1e-5, err_msg=name)
+    assert not np.allclose(whole.posterior["log_mean"][0], whole.posterior["log_mean"][1])
+
+
+PARALLEL_AND_SEQUENTIAL = """
+import sys
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+import numpy as np
+from palpate.analysis import bayes
+y = np.random.default_rng(2).gamma(4.0, 2.5, (2, 2, 20)).astype(np.float32)
+draws = []
+for method in ("parallel", "sequential"):
+    bayes.chain_method = lambda num_chains, method=method: method
+    idata = bayes.fit(y, 180.0, 10.0, bayes.CANDIDATES["unpaired, lost"],
+                      key=jax.random.PRNGKey(3), num_warmup=30, num_samples=20)
+    draws.append(idata.posterior["log_mean"].values)
+np.save(sys.argv[1], np.stack(draws))
+"""
+
+
+def test_the_chains_draw_the_same_on_a_device_each_as_in_turn_on_one(tmp_path):
+    """Where JAX has a device a chain, `fit` maps the chains over them (`jax.pmap`), else it
+    runs them in turn in one program (`jax.lax.map`): the same draws either way, but for the
+    programs' rounding, which the chains' dynamics grow (0.25 % after 50 iterations). In a
+    child, as this process has one device."""
+    out = tmp_path / "draws.npy"
+    subprocess.run([sys.executable, "-c", PARALLEL_AND_SEQUENTIAL, str(out)], check=True)
+    parallel, sequential = np.load(out)
+    assert parallel.shape == (2, 20, 2, 2)  # [chain, draw, strategy, threshold]
+    np.testing.assert_allclose(parallel, sequential, rtol=0.01)
+    assert not np.allclose(parallel[0], parallel[1], rtol=0.01)  # the chains apart
 
 
 def test_the_run_likelihood_integrates_the_run_effect_out():
