@@ -359,7 +359,8 @@ def starting_point(y, high: float, typical: float, candidate: Candidate, key,
 @partial(jax.jit, static_argnums=(6, 7))
 def _spread(centre, scale, key, y, high, typical, candidate: Candidate, num_chains: int):
     """`starting_point`'s ``centre`` unconstrained and its chains spread about it, in one
-    program (unconstrain_fn's operations one by one took 0.6 s)."""
+    program (unconstrain_fn's operations one by one: 0.6 s a process's first call, against
+    0.14)."""
     model = partial(error_model, shape=y.shape, candidate=candidate)
     centre = unconstrain_fn(model, (y,), {"high": high, "typical": typical}, centre)
     keys = dict(zip(sorted(centre), jax.random.split(key, len(centre)), strict=True))
@@ -479,7 +480,7 @@ def posterior_predictive_check(idata, candidate: Candidate, high: float, typical
 @partial(jax.jit, static_argnums=(4, 5))
 def _replicate(key, draws, high, typical, candidate: Candidate, shape) -> jax.Array:
     """Run means ``[draw, *shape]`` replicated from posterior ``draws``, in one program (op by
-    op, 2 s a check)."""
+    op, a process's first check took 6.5 s against 3.5; later ones alike, 2-3 s of draws)."""
     model = partial(error_model, shape=shape, candidate=candidate)
     return Predictive(model, draws)(key, high=high, typical=typical)["y"]
 
