@@ -264,7 +264,7 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
 PROGRESS_EVERY = 50
 """Iterations in one call of a fit's program: its progress bar moves by these (a callback in
 the program would report each iteration, but JAX's persistent cache keeps no program with one:
-each run would compile its NUTS afresh, 20 s a report)."""
+each run would compile its NUTS afresh: about 40 s a report, docs/performance.md)."""
 
 
 def _kernel(y, high, typical, candidate: Candidate, inverse_mass=None) -> tuple:
