@@ -122,62 +122,70 @@ LOST_CONCENTRATION = 2.0  # a lost run's error / high ~ Beta(2 w, 2 (1 - w)): un
 class ErrorDistribution(dist.Distribution):
     """A run's mean error: lost with probability ``lost`` (then anywhere in ``[0, high]``, about
     ``where`` x ``high``: ``high`` Beta(2 ``where``, 2 (1 - ``where``)), as broad as a uniform),
-    else 0 with probability ``zero`` or Gamma(``concentration``, ``rate``)."""
+    else 0 with probability ``zero`` or Gamma with shape ``concentration`` and mean
+    ``exp(log_mean)``."""
 
     arg_constraints = {"zero": constraints.unit_interval, "lost": constraints.unit_interval,
                        "where": constraints.open_interval(0.0, 1.0),
-                       "concentration": constraints.positive, "rate": constraints.positive,
+                       "concentration": constraints.positive, "log_mean": constraints.real,
                        "high": constraints.positive}  # fmt: skip
     support = constraints.nonnegative
 
-    def __init__(self, zero, lost, where, concentration, rate, high, *, validate_args=None):
+    def __init__(self, zero, lost, where, concentration, log_mean, high, *,
+                 validate_args=None):  # fmt: skip
         # kept unbroadcast: the per-strategy terms are computed once, not once a run
-        args = (zero, lost, where, concentration, rate, high)
-        self.zero, self.lost, self.where, self.concentration, self.rate, self.high = (
+        args = (zero, lost, where, concentration, log_mean, high)
+        self.zero, self.lost, self.where, self.concentration, self.log_mean, self.high = (
             jnp.asarray(x, jnp.result_type(float)) for x in args
         )
         super().__init__(jnp.broadcast_shapes(*(jnp.shape(x) for x in args)),
                          validate_args=validate_args)  # fmt: skip
 
-    def _lost(self) -> dist.Beta:
-        return dist.Beta(LOST_CONCENTRATION * self.where, LOST_CONCENTRATION * (1 - self.where))
+    def _lost(self) -> tuple:
+        """A lost run's error / ``high``: its Beta's two concentrations."""
+        return LOST_CONCENTRATION * self.where, LOST_CONCENTRATION * (1 - self.where)
 
     def sample(self, key, sample_shape=()):
         k_gamma, k_lost, k_which = jax.random.split(key, 3)
         shape = sample_shape + self.batch_shape
-        gamma = jax.random.gamma(k_gamma, self.concentration, shape) / self.rate
-        lost = self._lost().expand(shape).sample(k_lost) * self.high
+        gamma = jax.random.gamma(k_gamma, self.concentration, shape)
+        gamma = gamma * jnp.exp(self.log_mean) / self.concentration
+        lost = dist.Beta(*self._lost()).expand(shape).sample(k_lost) * self.high
         u = jax.random.uniform(k_which, shape)
         kept = jnp.where(u < self.zero * (1 - self.lost), 0.0, gamma)
         return jnp.where(u >= 1 - self.lost, lost, kept)
 
     def log_prob(self, value):
+        # written out so that a run's terms are few and cheap, the normalisers a
+        # strategy-threshold's (numpyro's Beta took log-gammas at every run: 60 % of a fit's
+        # gradient went there)
         positive = value > 0
         y = jnp.where(positive, value, 1.0)
-        k, rate = self.concentration, self.rate
-        gamma = k * jnp.log(rate) - jax.scipy.special.gammaln(k) + (k - 1) * jnp.log(y) - rate * y
+        k, log_rate = self.concentration, jnp.log(self.concentration) - self.log_mean
+        gamma = (k * log_rate - jax.scipy.special.gammaln(k) + (k - 1) * jnp.log(y)
+                 - jnp.exp(log_rate) * y)  # fmt: skip
         log_kept = jnp.log1p(-self.lost)
         found = log_kept + jnp.log1p(-self.zero) + gamma
+        a, b = self._lost()
         x = jnp.clip(y / self.high, 1e-6, 1 - 1e-6)  # a Beta density may be infinite at the ends
-        lost = jnp.where(y <= self.high,
-                         jnp.log(self.lost) + self._lost().log_prob(x) - jnp.log(self.high),
-                         -jnp.inf)  # fmt: skip
+        lost = (jnp.log(self.lost) - jnp.log(self.high) - jax.scipy.special.betaln(a, b)
+                + (a - 1) * jnp.log(x) + (b - 1) * jnp.log1p(-x))  # fmt: skip
+        lost = jnp.where(y <= self.high, lost, -jnp.inf)
         return jnp.where(positive, jnp.logaddexp(found, lost), log_kept + jnp.log(self.zero))
 
     @property
     def mean(self):
-        return ((1 - self.lost) * (1 - self.zero) * self.concentration / self.rate
+        return ((1 - self.lost) * (1 - self.zero) * jnp.exp(self.log_mean)
                 + self.lost * self.where * self.high)  # fmt: skip
 
 
 def _observation(params, high, u, candidate: Candidate) -> ErrorDistribution:
     """The distribution of ``y[s, t, r]`` given the parameters ``[s, t, 1]`` and run effects
     ``u[t, r]``."""
-    mean = jnp.exp(params["log_mean"] + u)
     lost = params["lost"] if candidate.lost else jnp.zeros_like(params["zero"])
     where = params["lost_where"] if candidate.lost else jnp.full_like(params["zero"], 0.5)
     return ErrorDistribution(params["zero"], lost, where, params["concentration"],
-                             params["concentration"] / mean, high)  # fmt: skip
+                             params["log_mean"] + u, high)  # fmt: skip
 
 
 def error_model(y=None, *, shape, high: float, typical: float, candidate: Candidate = MODEL):

@@ -30,8 +30,8 @@ HIGH = highest_errors()["angle_error_deg"]
 
 def test_the_error_distribution_is_normalised_and_has_its_mean():
     for where in (0.5, 0.7):  # lost runs uniform, and lost mostly far out
-        d = ErrorDistribution(zero=0.2, lost=0.1, where=where, concentration=3.0, rate=0.5,
-                              high=HIGH)  # fmt: skip
+        d = ErrorDistribution(zero=0.2, lost=0.1, where=where, concentration=3.0,
+                              log_mean=np.log(6.0), high=HIGH)  # fmt: skip
         log_prob = jax.jit(d.log_prob)  # quad calls it thousands of times
         density = lambda y, f=log_prob: float(jnp.exp(f(jnp.float32(y))))  # noqa: E731
         mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0, 170.0], limit=400)[0]
@@ -41,6 +41,17 @@ def test_the_error_distribution_is_normalised_and_has_its_mean():
         assert float((draws == 0).mean()) == pytest.approx(0.9 * 0.2, abs=0.005)
         far = stats.beta(2 * where, 2 * (1 - where)).sf(40 / HIGH)  # the gamma stays below 40
         assert float((draws > 40).mean()) == pytest.approx(0.1 * far, abs=0.005)
+
+
+def test_the_error_density_is_its_mixture_of_scipys_gamma_and_beta():
+    zero, lost, where, k, mean = 0.2, 0.1, 0.7, 3.0, 6.0
+    d = ErrorDistribution(zero, lost, where, k, np.log(mean), HIGH)
+    y = np.array([0.5, 6.0, 30.0, 100.0, 179.0, 181.0])  # the last beyond a lost run's reach
+    density = ((1 - lost) * (1 - zero) * stats.gamma(k, scale=mean / k).pdf(y)
+               + lost * stats.beta(2 * where, 2 * (1 - where)).pdf(y / HIGH) / HIGH)  # fmt: skip
+    np.testing.assert_allclose(d.log_prob(jnp.asarray(y, jnp.float32)), np.log(density),
+                               rtol=1e-5)  # fmt: skip
+    assert float(d.log_prob(0.0)) == pytest.approx(np.log((1 - lost) * zero), rel=1e-6)
 
 
 @pytest.mark.parametrize("candidate", list(CANDIDATES.values()))
