@@ -219,7 +219,7 @@ def error_model(y=None, *, shape, high: float, typical: float, candidate: Candid
 
 def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=None,
         num_warmup: int = 500, num_samples: int = 500, num_chains: int = 2,
-        progress: bool = False, coords=None):  # fmt: skip
+        progress: bool | str = False, coords=None):  # fmt: skip
     """NUTS on `error_model` for ``y`` ``[strategy, threshold, run]``: an ArviZ InferenceData
     with the posterior, the observed data, the divergences and, per run, the log-likelihood
     ``y_run`` ``[chain, draw, threshold, run]`` (`run_log_likelihood`) that LOO leaves out.
@@ -228,7 +228,7 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     command makes one a core; in Python, ``jax.config.update("jax_num_cpu_devices", n)``
     before JAX's first operation), else one after another (`chain_method`). They start by the
     data's moments, with a first mass matrix from them (`starting_point`). ``progress``: a
-    progress bar."""
+    progress bar (a string: what its label says is fitted)."""
     y = np.asarray(y, np.float32)
     if y.ndim != 3 or np.isnan(y).any() or (y < 0).any() or (y > high).any():
         raise ValueError(f"y must be [strategy, threshold, run] within [0, {high}]")
@@ -240,7 +240,9 @@ def fit(y, high: float, typical: float, candidate: Candidate = MODEL, *, key=Non
     state = _BEGIN[method](jax.random.split(key_run, num_chains), start, inverse_mass, *data,
                            candidate, num_warmup)  # fmt: skip
     total, kept = num_warmup + num_samples, []
-    with tqdm(total=total, desc=f"NUTS, {num_chains} chains", unit="it", disable=not progress,
+    label = f"{num_chains} chains"
+    label = f"{progress} ({label})" if isinstance(progress, str) else label
+    with tqdm(total=total, desc=f"NUTS, {label}", unit="it", disable=not progress,
               leave=False) as bar:  # fmt: skip
         for done in range(0, total, PROGRESS_EVERY):
             length = min(PROGRESS_EVERY, total - done)
@@ -541,7 +543,8 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
               "run": np.arange(means.sizes["run"])}  # fmt: skip
     high, typical = highest_errors(classes)[value], TYPICAL[value]
     key = jax.random.PRNGKey(0) if key is None else key
-    fits = {name: fit(means.values, high, typical, c, key=key, progress=progress,
+    fits = {name: fit(means.values, high, typical, c, key=key,
+                      progress=progress and f"{value}: {name}",
                       coords=coords, **mcmc) for name, c in candidates.items()}  # fmt: skip
     az = import_arviz()
     with warnings.catch_warnings():  # az.compare warns of its own scale choice

@@ -83,7 +83,7 @@ def test_the_chains_start_by_the_data_apart_in_numpyros_layout(candidate):
     assert np.isfinite(sites.potential_fn(jax.tree.map(lambda v: v[0], start)))
 
 
-def test_a_fit_is_the_same_however_its_iterations_are_called(monkeypatch):
+def test_a_fit_is_the_same_however_its_iterations_are_called(monkeypatch, capsys):
     """`fit` runs its iterations PROGRESS_EVERY at a time, the chains' state carried from one
     call to the next: other calls give the same draws, and warmup's are left out."""
     y = np.random.default_rng(2).gamma(4.0, 2.5, (2, 2, 20)).astype(np.float32)
@@ -91,7 +91,8 @@ def test_a_fit_is_the_same_however_its_iterations_are_called(monkeypatch):
     settings = {"key": jax.random.PRNGKey(3), "num_warmup": 30, "num_samples": 20}
     whole = fit(y, HIGH, 10.0, unpaired, **settings)  # one call of all 50
     monkeypatch.setattr(bayes, "PROGRESS_EVERY", 25)  # warmup's end falls inside the second
-    split = fit(y, HIGH, 10.0, unpaired, progress=True, **settings)
+    split = fit(y, HIGH, 10.0, unpaired, progress="the split fit", **settings)
+    assert "NUTS, the split fit (2 chains)" in capsys.readouterr().err  # its bar says which
     assert whole.posterior.sizes == {"chain": 2, "draw": 20, "strategy": 2, "threshold": 2}
     for name, draws in whole.posterior.items():
         np.testing.assert_allclose(split.posterior[name], draws, rtol=1e-5, err_msg=name)
