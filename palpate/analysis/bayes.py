@@ -501,6 +501,9 @@ class Comparison(NamedTuple):
     Attributes:
         chosen: the candidate LOO prefers, whose posterior the differences read.
         loo: ``az.compare`` of the candidates (leave one run out).
+        pointwise: each candidate's ``az.loo``, its terms (``loo_i``) and Pareto k
+            (``pareto_k``) ``[threshold, run]`` and the k above which ArviZ warns (``good_k``:
+            0.67 at 1,000 draws).
         fits: each candidate's InferenceData (posterior ``mean`` ``[threshold, strategy]``).
         ppc: the chosen model's `posterior_predictive_check`.
         diagnostics: r_hat and bulk and tail ESS of the chosen model's means, and whether
@@ -515,6 +518,7 @@ class Comparison(NamedTuple):
 
     chosen: str
     loo: pd.DataFrame
+    pointwise: dict
     fits: dict
     ppc: pd.DataFrame
     diagnostics: pd.DataFrame
@@ -547,9 +551,10 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
                       progress=progress and f"{value}: {name}",
                       coords=coords, **mcmc) for name, c in candidates.items()}  # fmt: skip
     az = import_arviz()
-    with warnings.catch_warnings():  # az.compare warns of its own scale choice
-        warnings.simplefilter("ignore", UserWarning)
-        loo = az.compare(fits, ic="loo")
+    with warnings.catch_warnings():  # ArviZ warns of Pareto k (`pointwise` has them), and
+        warnings.simplefilter("ignore", UserWarning)  # az.compare of its own scale choice
+        pointwise = {name: az.loo(f, pointwise=True) for name, f in fits.items()}
+        loo = az.compare(pointwise, ic="loo")
     chosen = str(loo.index[0])
     posterior = fits[chosen].posterior
     ppc = posterior_predictive_check(fits[chosen], candidates[chosen], high, typical,
@@ -579,7 +584,7 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
                          "p_lower": float(np.mean(draws < 0)), "ppc_passes": fits_here,
                          "converged": mixed,
                          "verdict": _verdict(low, high_hdi, rope, fits_here, mixed)})  # fmt: skip
-    return Comparison(chosen, loo, fits, ppc, diagnostics, pd.DataFrame(rows))
+    return Comparison(chosen, loo, pointwise, fits, ppc, diagnostics, pd.DataFrame(rows))
 
 
 def _verdict(low: float, high: float, rope: float, fits: bool, converged: bool) -> str:

@@ -297,8 +297,16 @@ def _bayesian(w: ReportWriter, results: xr.Dataset, key, progress: bool, bayes_r
 def _loo_note(fit) -> str:
     loo = fit.loo
     runner = loo.iloc[1]
-    return (
-        f'"{fit.chosen}" leads "{loo.index[1]}" by {runner.elpd_diff:.1f} nats (standard '
-        f"error {runner.dse:.1f}). `warning` marks Pareto k above 0.7 for some runs: their "
-        "LOO terms are estimates of less certainty.\n\n"
-    )
+    first, second = (fit.pointwise[name] for name in (fit.chosen, loo.index[1]))
+    good_k = first.good_k
+    flagged = (first.pareto_k > good_k) | (second.pareto_k > good_k)  # [threshold, run]
+    share = float((first.loo_i - second.loo_i).where(flagged, 0.0).sum())
+    lead = (f'"{fit.chosen}" leads "{loo.index[1]}" by {runner.elpd_diff:.1f} nats (standard '
+            f"error {runner.dse:.1f}). `warning` marks a Pareto k above {good_k:.2f} (ArviZ's "
+            f"bound at {first.n_samples} draws) for some runs: their LOO terms are estimates "
+            "of less certainty. ")  # fmt: skip
+    if not flagged.any():
+        return lead + "No run of these two candidates is so marked.\n\n"
+    return lead + (f"Of these two candidates' {flagged.size} runs, {int(flagged.sum())} are so "
+                   f"marked in either; they count {share:+.1f} nats towards the lead "
+                   f"({runner.elpd_diff - share:.1f} without them).\n\n")  # fmt: skip
