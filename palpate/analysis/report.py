@@ -307,6 +307,8 @@ def _loo_note(fit) -> str:
             "of less certainty. ")  # fmt: skip
     if not flagged.any():
         return lead + "No run of these two candidates is so marked.\n\n"
-    return lead + (f"Of these two candidates' {flagged.size} runs, {int(flagged.sum())} are so "
-                   f"marked in either; they count {share:+.1f} nats towards the lead "
-                   f"({runner.elpd_diff - share:.1f} without them).\n\n")  # fmt: skip
+    n = int(flagged.sum())
+    return lead + (f"Of these two candidates' {flagged.size} runs, {n} "
+                   f"{'is' if n == 1 else 'are'} so marked in either; they count {share:+.1f} "
+                   f"nats towards the lead ({runner.elpd_diff - share:.1f} without "
+                   "them).\n\n")  # fmt: skip
