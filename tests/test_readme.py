@@ -1,6 +1,8 @@
 import re
 from pathlib import Path
 
+import pandas as pd
+
 README = Path(__file__).parents[1] / "README.md"
 
 
@@ -42,8 +44,6 @@ def test_the_readmes_results_are_the_committed_reports():
     """README's table of results beside the paper's, as `reports/reference/` and
     `reports/runs1000/` have them (rounded as shown): the numbers are transcribed, so this is
     what keeps them the committed code's."""
-    import pandas as pd
-
     rows = {"Figure 5, active, beta = 0": ("active", 0.0),
             "Figure 5, active, beta = 0.5": ("active", 0.5),
             "Figure 5, active, beta = 0.99": ("active", 0.99),
@@ -53,15 +53,12 @@ def test_the_readmes_results_are_the_committed_reports():
         lost = pd.read_csv(REPORTS / report / "lost.csv").set_index(["strategy", "threshold"])
         paper = pd.read_csv(REPORTS / report / "paper.csv")
         for label, (strategy, threshold) in rows.items():
-            cell = _row(label)[column]
-            if threshold is None:  # the strategy's best, where paper.csv puts it
+            best = threshold is None  # the strategy's best, where paper.csv puts it
+            if best:
                 threshold = float(paper[paper.strategy == strategy].threshold.iloc[0])
-                values = [threshold]
-            else:
-                values = []
             found = lost.loc[(strategy, threshold)]
-            values = [found.angle_error_deg, found.position_error_mm, found.taps, *values]
-            _assert_shows(cell, values)
+            values = [found.angle_error_deg, found.position_error_mm, found.taps]
+            _assert_shows(_row(label)[column], values + [threshold] * best)
         cell = _row("decisions lost off the band, active, beta 0 / 0.5 / 0.99")[column]
         _assert_shows(cell, [100 * lost.loc[("active", t)].lost for t in (0.0, 0.5, 0.99)])
 
@@ -69,8 +66,6 @@ def test_the_readmes_results_are_the_committed_reports():
 def test_the_readmes_verdicts_are_the_committed_reports():
     """README's table of angle differences at three thresholds, as `reports/reference/`'s
     Bayesian comparison has them."""
-    import pandas as pd
-
     bayes = pd.read_csv(REPORTS / "reference" / "bayes_angle_error_deg.csv")
     names = {"active": "active", "weighted_prior": "weighted prior",
              "weighted_posterior": "weighted posterior"}  # fmt: skip
