@@ -268,6 +268,10 @@ def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
     assert "within_30pc" in capsys.readouterr().out
     assert linked_files(out / "index.md") == ["calibration.png"]
     assert (out / "calibration.png").read_bytes()[:4] == b"\x89PNG"
+    anchors, text = pd.read_csv(out / "anchors.csv"), (out / "index.md").read_text()
+    assert ("Not within 30 %" in text) == (not anchors.within_30pc.all())  # which, how far
+    for a in anchors[~anchors.within_30pc].itertuples():
+        assert f"{a.value} at beta = {a.threshold:g}, {a.ratio:.2f} times the paper's" in text
     parameters = pd.read_csv(out / "parameters.csv").set_index("parameter")
     assert {"low", "high", "start", "calibrated", "reason"} <= set(parameters)
     history = pd.read_csv(out / "history.csv")

@@ -369,13 +369,19 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
     taps = single_taps(found.values, seed=seed)
     taps.to_csv(out / "single_taps.csv", index=False)
     plot_calibration(found.curves, ANCHORS).savefig(out / "calibration.png", dpi=110)
+    missed = "; ".join(f"{a.value} at beta = {a.threshold:g}, {a.ratio:.2f} times the paper's"
+                       for a in found.anchors.itertuples() if not a.within_30pc)  # fmt: skip
+    if missed:
+        missed = (f"Not within 30 %: {missed}. Why the plausible ranges do not reach them: "
+                  "docs/method.md, \"Calibration of the simulated world\".\n\n")  # fmt: skip
     index = out / "index.md"
     index.write_text(
         f"# Calibration\n\n`{command or 'palpate calibrate'}`: {len(found.history)} worlds, "
         f"{runs} runs of {decisions} decisions each, common random numbers (seed {seed}).\n\n"
         f"## Free parameters\n\n{markdown_table(found.parameters, index=False)}\n\n"
         f"## The paper's Figure 5 anchors\n\n{markdown_table(found.anchors, index=False)}\n\n"
-        "![calibration](calibration.png)\n\n## What the differences between sessions cost\n\n"
+        f"{missed}![calibration](calibration.png)\n\n"
+        "## What the differences between sessions cost\n\n"
         "Active perception at the calibrated values, with each session spread set to zero in "
         "turn, and with train and test from one session:\n\n"
         f"{markdown_table(ablation.round(3), index=False)}\n\n"
