@@ -372,8 +372,8 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
     missed = "; ".join(f"{a.value} at beta = {a.threshold:g}, {a.ratio:.2f} times the paper's"
                        for a in found.anchors.itertuples() if not a.within_30pc)  # fmt: skip
     if missed:
-        missed = (f"Not within 30 %: {missed}. Why the plausible ranges do not reach them: "
-                  "docs/method.md, \"Calibration of the simulated world\".\n\n")  # fmt: skip
+        missed = (f"Not within 30 %: {missed}. What is known of why: docs/method.md, "
+                  "\"Calibration of the simulated world\".\n\n")  # fmt: skip
     index = out / "index.md"
     index.write_text(
         f"# Calibration\n\n`{command or 'palpate calibrate'}`: {len(found.history)} worlds, "
