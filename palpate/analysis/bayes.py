@@ -277,13 +277,20 @@ the program would report each iteration, but JAX's persistent cache keeps no pro
 each run would compile its NUTS afresh: about 40 s a report, docs/performance.md)."""
 
 
+def _bound(shape, high, typical, candidate: Candidate) -> tuple:
+    """`error_model` for data of ``shape``, and its keyword arguments: the scales stay the
+    programs' arguments, not their constants, so the programs compiled for one error serve the
+    other (numpyro's ``MCMC`` traced, lowered and initialised afresh at each run)."""
+    model = partial(error_model, shape=shape, candidate=candidate)
+    return model, {"high": high, "typical": typical}
+
+
 def _kernel(y, high, typical, candidate: Candidate, inverse_mass=None) -> tuple:
-    """NUTS on `error_model` for ``y``, and the model's arguments: the data and the scales are
-    the programs' arguments, not their constants, so the programs compiled for one error serve
-    the other (numpyro's ``MCMC`` traced, lowered and initialised afresh at each run)."""
-    model = partial(error_model, shape=y.shape, candidate=candidate)
+    """NUTS on `error_model` for ``y``, and the model's arguments (`_bound`; the data too are an
+    argument)."""
+    model, kwargs = _bound(y.shape, high, typical, candidate)
     kernel = NUTS(model, target_accept_prob=0.9, inverse_mass_matrix=inverse_mass)
-    return kernel, ((y,), {"high": high, "typical": typical})
+    return kernel, ((y,), kwargs)
 
 
 def _begin(key, start, inverse_mass, y, high, typical, candidate: Candidate, num_warmup: int):
@@ -371,8 +378,8 @@ def _spread(centre, scale, key, y, high, typical, candidate: Candidate, num_chai
     """`starting_point`'s ``centre`` unconstrained and its chains spread about it, in one
     program (unconstrain_fn's operations one by one: 0.6 s a process's first call, against
     0.14)."""
-    model = partial(error_model, shape=y.shape, candidate=candidate)
-    centre = unconstrain_fn(model, (y,), {"high": high, "typical": typical}, centre)
+    model, kwargs = _bound(y.shape, high, typical, candidate)
+    centre = unconstrain_fn(model, (y,), kwargs, centre)
     keys = dict(zip(sorted(centre), jax.random.split(key, len(centre)), strict=True))
     start = {name: value + scale[name] * jax.random.uniform(
                  keys[name], (num_chains, *value.shape), minval=-2.0, maxval=2.0)
@@ -491,8 +498,8 @@ def posterior_predictive_check(idata, candidate: Candidate, high: float, typical
 def _replicate(key, draws, high, typical, candidate: Candidate, shape) -> jax.Array:
     """Run means ``[draw, *shape]`` replicated from posterior ``draws``, in one program (op by
     op, a process's first check took 6.5 s against 3.5; later ones alike, 2-3 s of draws)."""
-    model = partial(error_model, shape=shape, candidate=candidate)
-    return Predictive(model, draws)(key, high=high, typical=typical)["y"]
+    model, kwargs = _bound(shape, high, typical, candidate)
+    return Predictive(model, draws)(key, **kwargs)["y"]
 
 
 class Comparison(NamedTuple):
