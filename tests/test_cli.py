@@ -279,6 +279,9 @@ def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
         history.noise_sd_counts[history.objective.idxmin()]
     )
     sessions = pd.read_csv(out / "sessions.csv")
+    smoothing = pd.read_csv(out / "smoothing.csv")
+    assert smoothing.calibrated.sum() == 1 and smoothing.pseudo_count.is_monotonic_increasing
+    assert "criteria along the histogram's smoothing" in text
     assert sessions.world.unique().tolist() == [
         "calibrated", "without session_rest_sd_counts", "without session_gain_sd",
         "without session_placement_sd_mm", "one session"]  # fmt: skip

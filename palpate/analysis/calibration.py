@@ -50,7 +50,9 @@ __all__ = [
     "defaults",
     "measure",
     "objective",
+    "rises",
     "session_ablation",
+    "smoothing_scan",
     "single_taps",
     "world",
     "write_calibration",
@@ -181,10 +183,16 @@ def objective(curves: xr.Dataset, anchors=ANCHORS, max_capped: float = 0.05) -> 
     upper = mean.capped.sel(threshold=low).values + 2.0 * se.capped.sel(threshold=low).values
     total += float(((100.0 * np.maximum(upper - max_capped, 0.0)) ** 2).sum())
     for name in ("angle_error_deg", "position_error_mm"):
-        rise = mean[name].diff("threshold").values
-        spread = np.hypot(se[name].values[1:], se[name].values[:-1]) + 1e-9
-        total += float((np.maximum(rise / spread - 1.0, 0.0) ** 2).sum())
+        total += float((np.maximum(rises(curves, name) - 1.0, 0.0) ** 2).sum())
     return total
+
+
+def rises(curves: xr.Dataset, name: str) -> np.ndarray:
+    """The change of the mean ``name`` from each threshold of ``curves`` (from `measure`) to the
+    next, in units of its standard error (the two thresholds' combined): ``[n_thresholds - 1]``,
+    positive where the error rises with beta."""
+    mean, se = curves[name].sel(stat="mean").values, curves[name].sel(stat="se").values
+    return np.diff(mean) / (np.hypot(se[1:], se[:-1]) + 1e-9)
 
 
 class Calibration(NamedTuple):
@@ -353,12 +361,51 @@ def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed:
     return pd.DataFrame(rows)
 
 
+# the histogram's pseudo-counts `smoothing_scan` measures, a decade or two apart over its range
+SMOOTHING = (1e-9, 1e-8, 1e-7, 1e-6, 1e-4, 1e-2)
+
+
+def smoothing_scan(values: dict, *, pseudo_counts=SMOOTHING, runs: int = 10, decisions: int = 72,
+                   seed: int = 0, measured: xr.Dataset | None = None) -> pd.DataFrame:  # fmt: skip
+    """The issue's criteria along the histogram's smoothing: active perception at ``values``
+    with the pseudo-count at each of ``pseudo_counts`` and at ``values``' own (``measured``: its
+    `measure`, if already at hand). A row each: the fraction of decisions capped at beta = 0.9
+    and that two standard errors up (as `objective` asks it); the rise of each error from the
+    lowest threshold to the next, and the largest rise from beta = 0.9 up, in standard errors
+    (`rises`; below zero where the error falls); the errors and taps at the highest threshold;
+    the objective."""
+    own = values["pseudo_count"]
+    rows = []
+    for pseudo_count in sorted({*pseudo_counts, own}):
+        if pseudo_count == own and measured is not None:
+            curves = measured
+        else:
+            world_values = values | {"pseudo_count": pseudo_count}
+            curves = measure(world_values, runs=runs, decisions=decisions, seed=seed)
+        mean, se = curves.sel(stat="mean"), curves.sel(stat="se")
+        high = mean.threshold.values[:-1] >= 0.9  # the pairs from beta = 0.9 up
+        capped, capped_se = (c.capped.sel(threshold=0.9, method="nearest") for c in (mean, se))
+        row = {"pseudo_count": pseudo_count, "calibrated": pseudo_count == own,
+               "capped_0.9": float(capped),
+               "capped_0.9_2se_up": float(capped + 2 * capped_se)}  # fmt: skip
+        for name, short in (("angle_error_deg", "angle"), ("position_error_mm", "position")):
+            z = rises(curves, name)
+            row[f"{short}_rise_lowest_se"] = float(z[0])
+            row[f"{short}_rise_from_0.9_se"] = float(z[high].max()) if high.any() else np.nan
+        last = mean.isel(threshold=-1)
+        row |= {f"{k}_at_top": float(last[k]) for k in ("angle_error_deg", "position_error_mm",
+                                                        "taps")}  # fmt: skip
+        rows.append(row | {"objective": objective(curves)})
+    return pd.DataFrame(rows)
+
+
 def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int = 72,
                       seed: int = 0, command: str | None = None) -> Path:  # fmt: skip
     """Write what `calibrate` found to ``out``: the tables (``parameters.csv``, ``anchors.csv``,
     ``history.csv``), the session ablation at the same Monte Carlo size (``sessions.csv``,
     `session_ablation`), what one tap says about the position (``single_taps.csv``,
-    `single_taps`), Figure ``calibration.png`` and ``index.md``. Returns its path."""
+    `single_taps`), the criteria along the histogram's smoothing (``smoothing.csv``,
+    `smoothing_scan`), Figure ``calibration.png`` and ``index.md``. Returns its path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name in ("parameters", "anchors", "history"):
@@ -368,6 +415,9 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
     ablation.to_csv(out / "sessions.csv", index=False)
     taps = single_taps(found.values, seed=seed)
     taps.to_csv(out / "single_taps.csv", index=False)
+    smoothing = smoothing_scan(found.values, runs=runs, decisions=decisions, seed=seed,
+                               measured=found.curves)  # fmt: skip
+    smoothing.to_csv(out / "smoothing.csv", index=False)
     plot_calibration(found.curves, ANCHORS).savefig(out / "calibration.png", dpi=110)
     missed = "; ".join(f"{a.value} at beta = {a.threshold:g}, {a.ratio:.2f} times the paper's"
                        for a in found.anchors.itertuples() if not a.within_30pc)  # fmt: skip
@@ -390,6 +440,12 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
         "histogram fills, the mean errors of Eq. 9's MAP (the position marginal's, which moves "
         "the sensor) and of the MAP class's position, and how often Eq. 9's MAP is one of the "
         "two deepest classes:\n\n"
-        f"{markdown_table(taps.round(3), index=False)}\n"
+        f"{markdown_table(taps.round(3), index=False)}\n\n"
+        "## The criteria along the histogram's smoothing\n\nActive perception at the calibrated "
+        "values with the pseudo-count at each value: the fraction of decisions capped at beta = "
+        "0.9 (and two standard errors up, as the objective asks it); each error's rise from beta "
+        "= 0 to the next threshold, and its largest rise from beta = 0.9 up, in standard errors "
+        "(below zero: it falls); the errors and taps at beta = 0.99; the objective:\n\n"
+        f"{markdown_table(smoothing, index=False)}\n"
     )  # fmt: skip
     return index

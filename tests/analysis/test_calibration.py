@@ -107,3 +107,40 @@ def test_single_taps_reads_eq9_and_the_map_class_from_one_tap():
     for c in (0, 9, 17):  # [angle, tap, sample, taxel] -> distinct bins per angle and taxel
         filled = [[len(np.unique(bins[i, c, ..., t])) for t in range(12)] for i in range(a)]
         assert found.bins[c] == pytest.approx(np.mean(filled))
+
+
+def test_rises_are_in_standard_errors_of_the_two_thresholds():
+    found = calibration.rises(curves([43, 10, 11, 5], [7.5, 2, 1, 0.18], [1, 3, 4, 6]),
+                              "angle_error_deg")  # fmt: skip
+    np.testing.assert_allclose(found, np.array([-33, 1, -6]) / (0.1 * math.sqrt(2)), rtol=1e-6)
+
+
+def test_smoothing_scan_measures_each_pseudo_count_and_reads_the_criteria(monkeypatch):
+    asked = []
+
+    def measure(values, *, runs, decisions, seed):
+        # the angle error at beta = 0.99 rises above 0.9's by 0.1 deg per decade of smoothing
+        pseudo = values["pseudo_count"]
+        asked.append(pseudo)
+        decades = math.log10(pseudo) + 10
+        return curves([43, 10, 5, 5 + 0.1 * decades], [7.5, 8, 1, 0.18], [1, 3, 4, 6],
+                      capped=[0, 0, 0.01 * decades, 0.2], capped_se=0.01)  # fmt: skip
+
+    monkeypatch.setattr(calibration, "measure", measure)
+    values = calibration.defaults() | {"pseudo_count": 1e-10}
+    own = measure(values, runs=2, decisions=2, seed=0)
+    asked.clear()
+    found = calibration.smoothing_scan(values, pseudo_counts=(1e-6, 1e-8), runs=2, decisions=2,
+                                       measured=own)  # fmt: skip
+    assert asked == [1e-8, 1e-6]  # the calibrated world's curves are reused
+    np.testing.assert_allclose(found.pseudo_count, [1e-10, 1e-8, 1e-6])
+    assert found.calibrated.tolist() == [True, False, False]
+    np.testing.assert_allclose(found["capped_0.9"], [0.0, 0.02, 0.04])
+    np.testing.assert_allclose(found["capped_0.9_2se_up"], [0.02, 0.04, 0.06])
+    se = 0.1 * math.sqrt(2)
+    np.testing.assert_allclose(found["position_rise_lowest_se"], 0.5 / se, rtol=1e-6)
+    np.testing.assert_allclose(found["angle_rise_from_0.9_se"], [0, 0.2 / se, 0.4 / se],
+                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(found.angle_error_deg_at_top, [5, 5.2, 5.4])
+    # the objective counts the rises beyond one s.e. and the capped fractions over the bound
+    assert found.objective.iloc[2] > found.objective.iloc[1] > found.objective.iloc[0]
