@@ -282,6 +282,9 @@ def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
     smoothing = pd.read_csv(out / "smoothing.csv")
     assert smoothing.calibrated.sum() == 1 and smoothing.pseudo_count.is_monotonic_increasing
     assert "criteria along the histogram's smoothing" in text
+    pose = pd.read_csv(out / "fixed_pose.csv")
+    assert pose.threshold.tolist() == list(CALIBRATION_THRESHOLDS)
+    assert "more taps at one pose" in text
     assert sessions.world.unique().tolist() == [
         "calibrated", "without session_rest_sd_counts", "without session_gain_sd",
         "without session_placement_sd_mm", "one session"]  # fmt: skip

@@ -34,7 +34,7 @@ from palpate.analysis.paper import ANCHORS
 from palpate.analysis.report import markdown_table
 from palpate.exploration import DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
-from palpate.inference import map_estimate, update
+from palpate.inference import decide, map_estimate, update
 from palpate.io import datasets
 from palpate.models import ClassSpace, HistogramLikelihood
 from palpate.models.data import N_SAMPLES
@@ -48,6 +48,7 @@ __all__ = [
     "Free",
     "calibrate",
     "defaults",
+    "fixed_pose",
     "measure",
     "objective",
     "rises",
@@ -361,6 +362,50 @@ def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed:
     return pd.DataFrame(rows)
 
 
+def fixed_pose(values: dict, *, repeats: int = 20, max_taps: int = 50, seed: int = 0,
+               thresholds=CALIBRATION_THRESHOLDS) -> pd.DataFrame:  # fmt: skip
+    """Whether more taps at one pose help, in the world at ``values``: for every orientation,
+    ``repeats`` sequences of ``max_taps`` taps with the edge under the sensor's centre (the
+    middle step of the class active perception moves it to), drawn as `DatasetEnvironment`
+    draws them from the test session, from a flat prior and without moves; every threshold
+    decides on the same sequences (`palpate.inference.decide`). A row per threshold: the mean
+    angle error of all decisions, of those decided and of those capped at ``max_taps``; the
+    fraction capped; how many decisions end on another angle class than at the threshold before,
+    and how many of them are worse and better for it (paired, the same taps)."""
+    likelihood, params, environment = world(values, seed)
+    classes = environment.classes
+    u_fix = int(classes.position_class_of(classes.edge_mm))
+    step = u_fix * classes.steps_per_position + classes.steps_per_position // 2
+    offset = float(classes.displacements_mm[step] - classes.edge_mm)
+    observe = environment.observer(likelihood, params)
+    angles = np.repeat(np.arange(classes.n_angles), repeats)  # [episode]
+    keys = jax.random.split(jax.random.PRNGKey(seed), (len(angles), max_taps))
+    draw = jax.vmap(jax.vmap(observe, (0, None, None)), (0, 0, None))
+    log_liks = draw(keys, jnp.asarray(angles * classes.angle_step_deg, jnp.float32), offset)
+    flat = jnp.full(classes.n_classes, -math.log(classes.n_classes))
+    decision = decide(flat, log_liks, np.asarray(thresholds), classes=classes)
+    chosen, decided = np.asarray(decision.angle_class), np.asarray(decision.decided)
+    error, _ = classes.class_errors(chosen, 0, angles, 0)  # [threshold, episode]
+    changed = np.vstack([np.zeros_like(chosen[:1], bool), chosen[1:] != chosen[:-1]])
+    before = np.vstack([error[:1], error[:-1]])
+    return pd.DataFrame({
+        "threshold": np.asarray(thresholds, float),
+        "angle_error_deg": error.mean(1),
+        "decided_error_deg": _mean_where(error, decided),
+        "capped_error_deg": _mean_where(error, ~decided),
+        "capped": 1.0 - decided.mean(1),
+        "changed": changed.mean(1),
+        "worse": (changed & (error > before)).mean(1),
+        "better": (changed & (error < before)).mean(1),
+    })  # fmt: skip
+
+
+def _mean_where(x, mask):
+    """The mean of ``x [rows, n]`` over ``mask``'s entries in each row; NaN where it has none."""
+    n = mask.sum(1)
+    return np.where(n > 0, (x * mask).sum(1) / np.maximum(n, 1), np.nan)
+
+
 # the histogram's pseudo-counts `smoothing_scan` measures, a decade or two apart over its range
 SMOOTHING = (1e-9, 1e-8, 1e-7, 1e-6, 1e-4, 1e-2)
 
@@ -405,7 +450,8 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
     ``history.csv``), the session ablation at the same Monte Carlo size (``sessions.csv``,
     `session_ablation`), what one tap says about the position (``single_taps.csv``,
     `single_taps`), the criteria along the histogram's smoothing (``smoothing.csv``,
-    `smoothing_scan`), Figure ``calibration.png`` and ``index.md``. Returns its path."""
+    `smoothing_scan`), whether more taps at one pose help (``fixed_pose.csv``, `fixed_pose`),
+    Figure ``calibration.png`` and ``index.md``. Returns its path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name in ("parameters", "anchors", "history"):
@@ -418,6 +464,8 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
     smoothing = smoothing_scan(found.values, runs=runs, decisions=decisions, seed=seed,
                                measured=found.curves)  # fmt: skip
     smoothing.to_csv(out / "smoothing.csv", index=False)
+    pose = fixed_pose(found.values, seed=seed)
+    pose.to_csv(out / "fixed_pose.csv", index=False)
     plot_calibration(found.curves, ANCHORS).savefig(out / "calibration.png", dpi=110)
     missed = "; ".join(f"{a.value} at beta = {a.threshold:g}, {a.ratio:.2f} times the paper's"
                        for a in found.anchors.itertuples() if not a.within_30pc)  # fmt: skip
@@ -446,6 +494,14 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
         "0.9 (and two standard errors up, as the objective asks it); each error's rise from beta "
         "= 0 to the next threshold, and its largest rise from beta = 0.9 up, in standard errors "
         "(below zero: it falls); the errors and taps at beta = 0.99; the objective:\n\n"
-        f"{markdown_table(smoothing, index=False)}\n"
+        f"{markdown_table(smoothing, index=False)}\n\n"
+        "## Whether more taps at one pose help\n\nFor every orientation, 20 sequences of 50 "
+        "taps with the edge under the sensor's centre, drawn from the test session as the "
+        "environment draws them (among the three recorded taps nearest the pose), from a flat "
+        "prior, without moves; every threshold decides on the same taps. The angle errors of "
+        "all decisions, of those decided and of those capped at 50 taps; the fraction capped; "
+        "the decisions that end on another angle class than at the threshold before, and those "
+        "of them worse and better for it:\n\n"
+        f"{markdown_table(pose.round(3), index=False)}\n"
     )  # fmt: skip
     return index

@@ -2,6 +2,7 @@
 
 import math
 
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -144,3 +145,33 @@ def test_smoothing_scan_measures_each_pseudo_count_and_reads_the_criteria(monkey
     np.testing.assert_allclose(found.angle_error_deg_at_top, [5, 5.2, 5.4])
     # the objective counts the rises beyond one s.e. and the capped fractions over the bound
     assert found.objective.iloc[2] > found.objective.iloc[1] > found.objective.iloc[0]
+
+
+def test_fixed_pose_decides_each_threshold_on_the_same_taps():
+    values, thresholds = calibration.defaults(), (0.0, 0.5, 0.99)
+    found = calibration.fixed_pose(values, repeats=2, max_taps=4, thresholds=thresholds)
+    # brute force: the same draws, the posterior tap by tap, the first tap over each threshold
+    likelihood, params, environment = calibration.world(values)
+    classes = environment.classes
+    observe = environment.observer(likelihood, params)
+    angles = np.repeat(np.arange(classes.n_angles), 2)
+    keys = jax.random.split(jax.random.PRNGKey(0), (len(angles), 4))
+    offset = classes.displacements_mm[47] - classes.edge_mm  # the middle step of class 9
+    errors, capped = np.zeros((3, len(angles))), np.zeros((3, len(angles)), bool)
+    for e, a in enumerate(angles):
+        rows = np.array([observe(keys[e, t], a * 5.0, offset) for t in range(4)], float)
+        log_post = np.cumsum(rows, 0)
+        post = np.exp(log_post - log_post.max(1, keepdims=True))
+        post = (post / post.sum(1, keepdims=True)).reshape(4, classes.n_angles, -1).sum(-1)
+        for i, beta in enumerate(thresholds):
+            over = np.nonzero(post.max(1) > beta)[0]
+            t = over[0] if len(over) else 3
+            d = abs(post[t].argmax() - a) % 72
+            errors[i, e], capped[i, e] = 5.0 * min(d, 72 - d), not len(over)
+    np.testing.assert_allclose(found.angle_error_deg, errors.mean(1))
+    np.testing.assert_allclose(found.capped, capped.mean(1))
+    changed = np.abs(np.diff(errors, axis=0)) > 0  # a changed class changes the error or not
+    assert (found.changed.values[1:] >= changed.mean(1) - 1e-12).all()
+    np.testing.assert_allclose(found.worse.values[1:], (np.diff(errors, axis=0) > 0).mean(1))
+    np.testing.assert_allclose(found.better.values[1:], (np.diff(errors, axis=0) < 0).mean(1))
+    assert found.changed[0] == 0 and found.threshold.tolist() == list(thresholds)
