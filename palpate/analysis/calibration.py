@@ -315,8 +315,7 @@ def single_taps(values: dict, seed: int = 0) -> pd.DataFrame:
     likelihood, params, environment = world(values, seed)
     classes = ClassSpace()
     table = environment.log_likelihood_table(likelihood, params)  # [orientation, step, class]
-    flat = jnp.full(classes.n_classes, -math.log(classes.n_classes))
-    posterior, _ = update(flat, table)
+    posterior, _ = update(classes.log_prior(), table)  # from a flat prior
     _, marginal = map_estimate(posterior, classes)  # [orientation, step]
     marginal = np.asarray(marginal)
     joint = np.asarray(posterior.argmax(-1)) % classes.n_positions  # angle-major classes
@@ -340,6 +339,11 @@ def single_taps(values: dict, seed: int = 0) -> pd.DataFrame:
 SESSION_SPREADS = ("session_rest_sd_counts", "session_gain_sd", "session_placement_sd_mm")
 
 
+def _measure_unless(measured: xr.Dataset | None, values: dict, **monte_carlo) -> xr.Dataset:
+    """``measured``, the world's curves already at hand, else `measure` of ``values``."""
+    return measure(values, **monte_carlo) if measured is None else measured
+
+
 def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed: int = 0,
                      measured: xr.Dataset | None = None) -> pd.DataFrame:  # fmt: skip
     """What the differences between two collections cost: active perception at ``values``
@@ -351,8 +355,8 @@ def session_ablation(values: dict, *, runs: int = 10, decisions: int = 72, seed:
     cases["one session"] = values | dict.fromkeys(SESSION_SPREADS, 0.0)
     rows = []
     for case, v in cases.items():
-        reuse = case == "calibrated" and measured is not None
-        curves = measured if reuse else measure(v, runs=runs, decisions=decisions, seed=seed)
+        curves = _measure_unless(measured if case == "calibrated" else None, v, runs=runs,
+                                 decisions=decisions, seed=seed)  # fmt: skip
         mean = curves.sel(stat="mean")
         for threshold in mean.threshold.values:
             m = mean.sel(threshold=threshold)
@@ -382,8 +386,7 @@ def fixed_pose(values: dict, *, repeats: int = 20, max_taps: int = 50, seed: int
     keys = jax.random.split(jax.random.PRNGKey(seed), (len(angles), max_taps))
     draw = jax.vmap(jax.vmap(observe, (0, None, None)), (0, 0, None))
     log_liks = draw(keys, jnp.asarray(angles * classes.angle_step_deg, jnp.float32), offset)
-    flat = jnp.full(classes.n_classes, -math.log(classes.n_classes))
-    decision = decide(flat, log_liks, np.asarray(thresholds), classes=classes)
+    decision = decide(classes.log_prior(), log_liks, np.asarray(thresholds), classes=classes)
     chosen, decided = np.asarray(decision.angle_class), np.asarray(decision.decided)
     error, _ = classes.class_errors(chosen, 0, angles, 0)  # [threshold, episode]
     changed = np.vstack([np.zeros_like(chosen[:1], bool), chosen[1:] != chosen[:-1]])
@@ -422,11 +425,9 @@ def smoothing_scan(values: dict, *, pseudo_counts=SMOOTHING, runs: int = 10, dec
     own = values["pseudo_count"]
     rows = []
     for pseudo_count in sorted({*pseudo_counts, own}):
-        if pseudo_count == own and measured is not None:
-            curves = measured
-        else:
-            world_values = values | {"pseudo_count": pseudo_count}
-            curves = measure(world_values, runs=runs, decisions=decisions, seed=seed)
+        curves = _measure_unless(measured if pseudo_count == own else None,
+                                 values | {"pseudo_count": pseudo_count}, runs=runs,
+                                 decisions=decisions, seed=seed)  # fmt: skip
         mean, se = curves.sel(stat="mean"), curves.sel(stat="se")
         high = mean.threshold.values[:-1] >= 0.9  # the pairs from beta = 0.9 up
         capped, capped_se = (c.capped.sel(threshold=0.9, method="nearest") for c in (mean, se))
