@@ -255,7 +255,9 @@ def test_live_on_the_real_rig_without_nxt_python_says_what_to_install(tmp_path, 
 def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
     # worlds are measured in tests/analysis/test_calibration.py; here, curves whose errors grow
     # with the noise, so the search has something to find
-    def measure(values, *, runs, decisions, seed, thresholds=CALIBRATION_THRESHOLDS):
+    def measure(
+        values, *, runs, decisions, seed, thresholds=CALIBRATION_THRESHOLDS, histogram=None
+    ):
         t, scale = np.asarray(thresholds), values["noise_sd_counts"]
         return calibration_curves(40 * scale * (1 - t) + 5, 7 * scale * (1 - t) + 0.2,
                                   1 + 20 * t, thresholds=thresholds)  # fmt: skip
@@ -280,7 +282,8 @@ def test_calibrate_writes_its_table_and_figure(monkeypatch, tmp_path, capsys):
     )
     sessions = pd.read_csv(out / "sessions.csv")
     smoothing = pd.read_csv(out / "smoothing.csv")
-    assert smoothing.calibrated.sum() == 1 and smoothing.pseudo_count.is_monotonic_increasing
+    assert smoothing.calibrated.sum() == 1 and set(smoothing.n_bins) == {50, 100, 200}
+    assert smoothing[smoothing.n_bins == 100].pseudo_count.is_monotonic_increasing
     assert "criteria along the histogram's smoothing" in text
     pose = pd.read_csv(out / "fixed_pose.csv")
     assert pose.threshold.tolist() == list(CALIBRATION_THRESHOLDS)

@@ -139,24 +139,27 @@ def defaults() -> dict:
                           getattr(owners[f.where], f.name)) for f in FREE}  # fmt: skip
 
 
-def world(values: dict, seed: int = 0):
+def world(values: dict, seed: int = 0, histogram: dict | None = None):
     """The simulated world at ``values`` (free parameters; those of the fingertip and the
     histogram shape it, the others at their defaults): ``(likelihood, params, environment)``,
     the histogram fitted on a train session and the environment built from a test session, as
-    `palpate reproduce` builds them."""
+    `palpate reproduce` builds them. ``histogram``: `HistogramLikelihood`'s other arguments
+    (``n_bins``, say), the defaults if None."""
     groups = _split(values)
     fingertip = FingertipParams()._replace(**groups["fingertip"])
-    likelihood = HistogramLikelihood(**groups["histogram"])
+    likelihood = HistogramLikelihood(**groups["histogram"], **(histogram or {}))
     train, test = (datasets.simulate(split, seed, params=fingertip) for split in datasets.SPLITS)
     return likelihood, likelihood.fit(train), DatasetEnvironment(test)
 
 
 def measure(values: dict, *, runs: int = 10, decisions: int = 72, seed: int = 0,
-            thresholds=CALIBRATION_THRESHOLDS) -> xr.Dataset:  # fmt: skip
-    """Active perception in the world at ``values``: per threshold, the mean and standard error
-    over runs of the angle and position errors and taps, and the fractions of decisions capped
-    at ``max_taps`` (``capped``) and lost off the band (``lost``)."""
-    likelihood, params, environment = world(values, seed)
+            thresholds=CALIBRATION_THRESHOLDS, histogram: dict | None = None
+            ) -> xr.Dataset:  # fmt: skip
+    """Active perception in the world at ``values`` (and ``histogram``, as `world`): per
+    threshold, the mean and standard error over runs of the angle and position errors and taps,
+    and the fractions of decisions capped at ``max_taps`` (``capped``) and lost off the band
+    (``lost``)."""
+    likelihood, params, environment = world(values, seed, histogram)
     start = _split(values)["start"].get("start_spread_mm", START_SPREAD_MM)
     results = run_experiment(likelihood, params, environment, thresholds=thresholds,
                              n_runs=runs, n_decisions=decisions, key=jax.random.PRNGKey(seed),
@@ -409,29 +412,35 @@ def _mean_where(x, mask):
     return np.where(n > 0, (x * mask).sum(1) / np.maximum(n, 1), np.nan)
 
 
-# the histogram's pseudo-counts `smoothing_scan` measures, a decade or two apart over its range
-SMOOTHING = (1e-9, 1e-8, 1e-7, 1e-6, 1e-4, 1e-2)
+# the histogram's smoothings `smoothing_scan` measures: pseudo-counts a decade or two apart over
+# their range, and half and twice the paper's 100 bins
+SMOOTHING, BINS = (1e-9, 1e-8, 1e-7, 1e-6, 1e-4, 1e-2), (50, 200)
 
 
-def smoothing_scan(values: dict, *, pseudo_counts=SMOOTHING, runs: int = 10, decisions: int = 72,
-                   seed: int = 0, measured: xr.Dataset | None = None) -> pd.DataFrame:  # fmt: skip
+def smoothing_scan(values: dict, *, pseudo_counts=SMOOTHING, bins=BINS, runs: int = 10,
+                   decisions: int = 72, seed: int = 0, measured: xr.Dataset | None = None
+                   ) -> pd.DataFrame:  # fmt: skip
     """The issue's criteria along the histogram's smoothing: active perception at ``values``
     with the pseudo-count at each of ``pseudo_counts`` and at ``values``' own (``measured``: its
-    `measure`, if already at hand). A row each: the fraction of decisions capped at beta = 0.9
-    and that two standard errors up (as `objective` asks it); the rise of each error from the
-    lowest threshold to the next, and the largest rise from beta = 0.9 up, in standard errors
-    (`rises`; below zero where the error falls); the errors and taps at the highest threshold;
-    the objective."""
-    own = values["pseudo_count"]
+    `measure`, if already at hand), then at ``values``' own with each number of ``bins``. A row
+    each: the fraction of decisions capped at beta = 0.9 and that two standard errors up (as
+    `objective` asks it); the rise of each error from the lowest threshold to the next, and the
+    largest rise from beta = 0.9 up, in standard errors (`rises`; below zero where the error
+    falls); the errors and taps at the highest threshold; the objective."""
+    own, n_bins = values["pseudo_count"], HistogramLikelihood().n_bins
+    cases = [(p, n_bins) for p in sorted({*pseudo_counts, own})]
+    cases += [(own, b) for b in bins if b != n_bins]
     rows = []
-    for pseudo_count in sorted({*pseudo_counts, own}):
-        curves = _measure_unless(measured if pseudo_count == own else None,
+    for pseudo_count, n in cases:
+        calibrated = pseudo_count == own and n == n_bins
+        curves = _measure_unless(measured if calibrated else None,
                                  values | {"pseudo_count": pseudo_count}, runs=runs,
-                                 decisions=decisions, seed=seed)  # fmt: skip
+                                 decisions=decisions, seed=seed,
+                                 histogram=None if n == n_bins else {"n_bins": n})  # fmt: skip
         mean, se = curves.sel(stat="mean"), curves.sel(stat="se")
         high = mean.threshold.values[:-1] >= 0.9  # the pairs from beta = 0.9 up
         capped, capped_se = (c.capped.sel(threshold=0.9, method="nearest") for c in (mean, se))
-        row = {"pseudo_count": pseudo_count, "calibrated": pseudo_count == own,
+        row = {"pseudo_count": pseudo_count, "n_bins": n, "calibrated": calibrated,
                "capped_0.9": float(capped),
                "capped_0.9_2se_up": float(capped + 2 * capped_se)}  # fmt: skip
         for name, short in (("angle_error_deg", "angle"), ("position_error_mm", "position")):
@@ -491,7 +500,8 @@ def write_calibration(found: Calibration, out, *, runs: int = 30, decisions: int
         "two deepest classes:\n\n"
         f"{markdown_table(taps.round(3), index=False)}\n\n"
         "## The criteria along the histogram's smoothing\n\nActive perception at the calibrated "
-        "values with the pseudo-count at each value: the fraction of decisions capped at beta = "
+        "values with the pseudo-count at each value, then with half and twice the bins: the "
+        "fraction of decisions capped at beta = "
         "0.9 (and two standard errors up, as the objective asks it); each error's rise from beta "
         "= 0 to the next threshold, and its largest rise from beta = 0.9 up, in standard errors "
         "(below zero: it falls); the errors and taps at beta = 0.99; the objective:\n\n"

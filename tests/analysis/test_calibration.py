@@ -119,11 +119,12 @@ def test_rises_are_in_standard_errors_of_the_two_thresholds():
 def test_smoothing_scan_measures_each_pseudo_count_and_reads_the_criteria(monkeypatch):
     asked = []
 
-    def measure(values, *, runs, decisions, seed):
-        # the angle error at beta = 0.99 rises above 0.9's by 0.1 deg per decade of smoothing
+    def measure(values, *, runs, decisions, seed, histogram=None):
+        # the angle error at beta = 0.99 rises above 0.9's by 0.1 deg per decade of smoothing,
+        # and halving the bins counts as a decade
         pseudo = values["pseudo_count"]
-        asked.append(pseudo)
-        decades = math.log10(pseudo) + 10
+        asked.append((pseudo, histogram))
+        decades = math.log10(pseudo) + 10 + (histogram == {"n_bins": 50})
         return curves([43, 10, 5, 5 + 0.1 * decades], [7.5, 8, 1, 0.18], [1, 3, 4, 6],
                       capped=[0, 0, 0.01 * decades, 0.2], capped_se=0.01)  # fmt: skip
 
@@ -131,18 +132,20 @@ def test_smoothing_scan_measures_each_pseudo_count_and_reads_the_criteria(monkey
     values = calibration.defaults() | {"pseudo_count": 1e-10}
     own = measure(values, runs=2, decisions=2, seed=0)
     asked.clear()
-    found = calibration.smoothing_scan(values, pseudo_counts=(1e-6, 1e-8), runs=2, decisions=2,
-                                       measured=own)  # fmt: skip
-    assert asked == [1e-8, 1e-6]  # the calibrated world's curves are reused
-    np.testing.assert_allclose(found.pseudo_count, [1e-10, 1e-8, 1e-6])
-    assert found.calibrated.tolist() == [True, False, False]
-    np.testing.assert_allclose(found["capped_0.9"], [0.0, 0.02, 0.04])
-    np.testing.assert_allclose(found["capped_0.9_2se_up"], [0.02, 0.04, 0.06])
+    found = calibration.smoothing_scan(values, pseudo_counts=(1e-6, 1e-8), bins=(50, 100),
+                                       runs=2, decisions=2, measured=own)  # fmt: skip
+    # the calibrated world's curves are reused, and 100 bins are the calibrated world's
+    assert asked == [(1e-8, None), (1e-6, None), (1e-10, {"n_bins": 50})]
+    np.testing.assert_allclose(found.pseudo_count, [1e-10, 1e-8, 1e-6, 1e-10])
+    assert found.n_bins.tolist() == [100, 100, 100, 50]
+    assert found.calibrated.tolist() == [True, False, False, False]
+    np.testing.assert_allclose(found["capped_0.9"], [0.0, 0.02, 0.04, 0.01])
+    np.testing.assert_allclose(found["capped_0.9_2se_up"], [0.02, 0.04, 0.06, 0.03])
     se = 0.1 * math.sqrt(2)
     np.testing.assert_allclose(found["position_rise_lowest_se"], 0.5 / se, rtol=1e-6)
-    np.testing.assert_allclose(found["angle_rise_from_0.9_se"], [0, 0.2 / se, 0.4 / se],
-                               atol=1e-6)  # fmt: skip
-    np.testing.assert_allclose(found.angle_error_deg_at_top, [5, 5.2, 5.4])
+    np.testing.assert_allclose(found["angle_rise_from_0.9_se"],
+                               [0, 0.2 / se, 0.4 / se, 0.1 / se], atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(found.angle_error_deg_at_top, [5, 5.2, 5.4, 5.1])
     # the objective counts the rises beyond one s.e. and the capped fractions over the bound
     assert found.objective.iloc[2] > found.objective.iloc[1] > found.objective.iloc[0]
 
