@@ -2,7 +2,10 @@
 dynamax's `hmm_filter`.
 
 - throughput: `decide` on a batch of 10,000 posteriors over 1296 classes for 10 taps (moves
-  between taps, a threshold no episode reaches), in class-updates per second; beside NumPy;
+  between taps, a threshold no episode reaches), in class-updates per second, beside NumPy: from
+  log-likelihoods, and from the same likelihoods scaled angle by angle
+  (`palpate.inference.TapLikelihood`, as a table of recorded taps gives them: no exponential a
+  class and tap), NumPy then filtering the same factored belief;
 - throughput without moves (the sensor stays put), beside dynamax's `hmm_filter` with the
   identity as its dense transition matrix: dynamax has no shift of the classes, and a dense
   matrix per move (1296 x 1296 for every lane and tap) does not fit in memory at this batch;
@@ -23,7 +26,7 @@ import jax
 import numpy as np
 from scipy.special import logsumexp
 
-from palpate.inference import decide, update
+from palpate.inference import decide, tap_likelihood, update
 from palpate.io import datasets
 from palpate.models import ClassSpace, HistogramLikelihood
 
@@ -56,6 +59,32 @@ def numpy_decide(log_prior, log_liks, threshold, moves):
         posterior /= posterior.sum((1, 2), keepdims=True)
         belief = np.where(done[:, None, None], belief, posterior)
         done |= belief.sum(-1).max(-1) > threshold
+    with np.errstate(divide="ignore"):
+        return np.log(numpy_fold(belief, moved).reshape(batch, -1))
+
+
+def numpy_decide_scaled(log_prior, ratios, log_scales, threshold, moves):
+    """`numpy_decide` on scaled likelihoods (``ratios [batch, n_taps, n_classes]``,
+    ``log_scales [batch, n_taps, n_angles]``), the belief factored as `palpate.inference` keeps
+    it: the angles' log-probabilities, and each angle's positions as probabilities."""
+    batch, n_taps, _ = ratios.shape
+    a, k = CLASSES.n_angles, CLASSES.n_positions
+    grid = np.exp(log_prior).reshape(a, k)
+    log_angles = np.broadcast_to(np.log(grid.sum(-1)), (batch, a)).copy()
+    positions = np.broadcast_to(grid / grid.sum(-1, keepdims=True), (batch, a, k)).copy()
+    moved = np.zeros(batch, int)
+    done = np.zeros(batch, bool)
+    for t in range(n_taps):
+        moved = np.where(done, moved, moved + moves[:, t])
+        seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, None, :]
+        joint = positions * np.take_along_axis(ratios[:, t].reshape(batch, a, k), seen, -1)
+        z = joint.sum(-1)
+        angles = log_angles + log_scales[:, t] + np.log(z)
+        angles -= logsumexp(angles, axis=-1, keepdims=True)
+        positions = np.where(done[:, None, None], positions, joint / z[..., None])
+        log_angles = np.where(done[:, None], log_angles, angles)
+        done |= np.exp(log_angles).max(-1) > threshold
+    belief = np.exp(log_angles)[..., None] * positions
     with np.errstate(divide="ignore"):
         return np.log(numpy_fold(belief, moved).reshape(batch, -1))
 
@@ -111,6 +140,12 @@ def main() -> None:
     subset = max(args.batch // 10, 1)
     numpy_s = timed(lambda: numpy_decide(np.asarray(prior), log_liks[:subset], 1.0,
                                          moves[:subset]), 1) * args.batch / subset  # fmt: skip
+    scaled = tap_likelihood(device_liks)
+    scaled_s = timed(lambda: decide(prior, scaled, 1.0, moves=device_moves).log_posterior, 3)
+    ratios, log_scales = (np.asarray(x[:subset]) for x in scaled)
+    numpy_scaled_s = timed(lambda: numpy_decide_scaled(np.asarray(prior), ratios, log_scales,
+                                                       1.0, moves[:subset]),
+                           1) * args.batch / subset  # fmt: skip
     put_s = timed(lambda: decide(prior, device_liks, 1.0).log_posterior, 3)
     dynamax = dynamax_filter(jax.numpy.asarray(log_liks[:subset]))
     dynamax_s = None if dynamax is None else timed(dynamax, 1) * args.batch / subset
@@ -130,10 +165,12 @@ def main() -> None:
 
     print(f"device: {jax.devices()[0].device_kind}")
     print(f"{'measure':<52}{'palpate':>12}{'NumPy':>12}{'ratio':>8}{'dynamax':>12}{'ratio':>8}")
-    print(
-        f"{'throughput, class-updates/s (decide, with moves)':<52}"
-        f"{updates / palpate_s:>12.3g}{updates / numpy_s:>12.3g}{numpy_s / palpate_s:>8.1f}"
-    )
+    for name, ours, theirs in (("log-likelihoods", palpate_s, numpy_s),
+                               ("scaled", scaled_s, numpy_scaled_s)):  # fmt: skip
+        print(
+            f"{f'throughput, class-updates/s (decide, moves, {name})':<52}"
+            f"{updates / ours:>12.3g}{updates / theirs:>12.3g}{theirs / ours:>8.1f}"
+        )
     peer = ("" if dynamax_s is None else
             f"{'':>12}{'':>8}{updates / dynamax_s:>12.3g}{dynamax_s / put_s:>8.1f}")  # fmt: skip
     print(f"{'throughput, class-updates/s (decide, no moves)':<52}{updates / put_s:>12.3g}{peer}")

@@ -85,7 +85,8 @@ def contour_runs(
     Args:
         keys: PRNG keys ``[n_jobs]``; only the first ``n_runs`` (default: all) are run.
         thresholds: the belief threshold beta of each run.
-        observe: ``(key, angle_deg, offset_mm) -> log_lik [n_classes]``, from an environment.
+        observe: ``(key, angle_deg, offset_mm) -> lik``, from an environment
+            (`palpate.types.Observe`).
         strategy: a `palpate.adaptation.Strategy`.
         contour: the object followed.
         u_fix: the position class active perception moves the sensor to.
@@ -118,7 +119,8 @@ def follow_contour(
     Args:
         key: PRNG key of the run (its start and every tap).
         threshold: the belief threshold beta.
-        observe: ``(key, angle_deg, offset_mm) -> log_lik [n_classes]``, from an environment.
+        observe: ``(key, angle_deg, offset_mm) -> lik``, from an environment
+            (`palpate.types.Observe`).
         strategy: a `palpate.adaptation.Strategy`.
         contour: the object followed.
         u_fix: the position class active perception moves the sensor to.

@@ -2,8 +2,9 @@
 
 Poses are clamped to the explored band: past its ends the band looks like its ends (air, or the
 flat surface). An environment also makes the *observer* the experiments call at every tap,
-``observe(key, angle_deg, offset_mm) -> log_lik [n_classes]``; by default the likelihood of a
-tap, but an environment with a finite set of taps precomputes their likelihoods once.
+``observe(key, angle_deg, offset_mm)``; by default the log-likelihood of a tap ``[n_classes]``,
+but an environment with a finite set of taps precomputes their likelihoods once, scaled for the
+filter (`palpate.inference.TapLikelihood`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import jax.numpy as jnp
 import xarray as xr
 from jax.tree_util import Partial
 
+from palpate.inference.filtering import tap_likelihood
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS, validate
 from palpate.types import Array, Observe, PRNGKeyArray, Scalar, UInt8
@@ -26,7 +28,7 @@ from palpate.world.fingertip import (
     simulate_taps,
 )
 
-__all__ = ["DatasetEnvironment", "Environment", "SimulatedEnvironment"]
+__all__ = ["SCALED_SPAN", "DatasetEnvironment", "Environment", "SimulatedEnvironment"]
 
 
 class Environment(Protocol):
@@ -40,7 +42,8 @@ class Environment(Protocol):
         ...
 
     def observer(self, likelihood, params) -> Observe:
-        """``observe(key, angle_deg, offset_mm) -> [n_classes]`` log-likelihoods (jittable)."""
+        """``observe(key, angle_deg, offset_mm)``: a tap's ``[n_classes]`` log-likelihoods or
+        its `palpate.inference.TapLikelihood` (jittable)."""
         ...
 
 
@@ -80,6 +83,12 @@ class SimulatedEnvironment(_TapObserver):
         return simulate_taps(self.params, key, angle_deg, offset, self.session)
 
 
+SCALED_SPAN = 60.0
+"""The most nats a tap's log-likelihood may span within an angle for `DatasetEnvironment` to
+scale its table (the histogram's span at most 20): a ratio then holds at least ``exp(-60)``,
+so neither it nor the filter's sums over positions underflow float32 (1.2e-38, 87 nats)."""
+
+
 class DatasetEnvironment(_TapObserver):
     """The paper's offline mode: the object is built from a recorded (test) dataset.
 
@@ -111,10 +120,17 @@ class DatasetEnvironment(_TapObserver):
         return table.reshape(*self.taps.shape[:2], -1)
 
     def observer(self, likelihood, params):
-        """Looks up the drawn tap's log-likelihood in a table computed once (an argument of the
-        jitted experiment, not a constant XLA would fold: 34 MB for the default dataset)."""
-        return Partial(_NearestTap(self.classes, self.n_nearest),
-                       self.log_likelihood_table(likelihood, params))  # fmt: skip
+        """Looks up the drawn tap's likelihood in a table computed once, an argument of the
+        jitted experiment, not a constant XLA would fold (36 MB for the default dataset). The
+        table is scaled for the filter (`palpate.inference.tap_likelihood`: the exponentials
+        paid here, not at every tap) where no tap's log-likelihood spans more than `SCALED_SPAN`
+        nats within an angle; a table that does stays in logarithms, which the filter keeps
+        exact however far down a tap puts a class."""
+        table = self.log_likelihood_table(likelihood, params)
+        grid = table.reshape(*table.shape[:-1], self.classes.n_angles, -1)
+        if float(jnp.max(grid.max(-1) - grid.min(-1))) <= SCALED_SPAN:
+            table = tap_likelihood(table, self.classes)
+        return Partial(_NearestTap(self.classes, self.n_nearest), table)
 
 
 class _NearestTap(NamedTuple):
@@ -133,4 +149,5 @@ class _NearestTap(NamedTuple):
         return c.angle_class_of(angle_deg), first + jax.random.randint(key, (), 0, self.n_nearest)
 
     def __call__(self, table, key, angle_deg, offset_mm):
-        return table[self.index(key, angle_deg, offset_mm)]
+        index = self.index(key, angle_deg, offset_mm)
+        return jax.tree.map(lambda t: t[index], table)

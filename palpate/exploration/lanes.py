@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from palpate.exploration.perception import Perception, PerceptionState
-from palpate.inference.evidence import running
+from palpate.inference.evidence import running, tap_exactly
 from palpate.models.classes import ClassSpace
 from palpate.types import XY, Array, Bool, Float, Int, IntScalar, PRNGKeyArray
 from palpate.world.objects import EdgePose
@@ -75,10 +75,12 @@ class DecisionRecord(NamedTuple):
 
 class _Lane(NamedTuple):
     """One lane: its run (``job``, the number of runs once the queue is empty), the decision in
-    progress, the strategy's state, the kernel's state and the pose of the last tap."""
+    progress and its key, the strategy's state, the kernel's state and the pose of the last
+    tap."""
 
     job: IntScalar
     decision: IntScalar
+    key: PRNGKeyArray
     strategy: Any
     state: PerceptionState
     pose: EdgePose
@@ -98,7 +100,8 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
         kernel: the active-perception kernel (`palpate.exploration.perception`).
         pose_of: ``(target, xy) -> EdgePose``, the pose of a tap at ``xy``.
         next_xy: ``(xy, angle_class, target) -> xy``, where the next decision starts.
-        observe: ``(key, angle_deg, offset_mm) -> log_lik [n_classes]``.
+        observe: ``(key, angle_deg, offset_mm) -> lik``, a tap's log-likelihood ``[n_classes]``
+            or `palpate.inference.TapLikelihood`.
         reposition: the normal Eq. 10 moves the sensor along (`REPOSITION`).
 
     Returns:
@@ -114,16 +117,16 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
 
     def begin(job, decision, strategy, xy) -> _Lane:
         state, strategy = kernel.prior(strategy, xy)
-        return _Lane(job, decision, strategy, state, pose_of(target_of(decision), xy))
+        key = jax.random.fold_in(keys[jnp.minimum(job, n_jobs - 1)], decision)
+        return _Lane(job, decision, key, strategy, state, pose_of(target_of(decision), xy))
 
-    def tap(lane: _Lane) -> _Lane:
+    def tap(lane: _Lane, safe: bool) -> _Lane:
         job = jnp.minimum(lane.job, n_jobs - 1)
-        key = jax.random.fold_in(jax.random.fold_in(keys[job], lane.decision),
-                                 lane.state.evidence.taps)  # fmt: skip
+        key = jax.random.fold_in(lane.key, lane.state.evidence.taps)
         pose = pose_of(target_of(lane.decision), lane.state.xy)
-        log_lik = observe(key, pose.angle_deg, pose.offset_mm)
+        lik = observe(key, pose.angle_deg, pose.offset_mm)
         normal_deg = pose.angle_deg if reposition == "edge" else None
-        return lane._replace(state=kernel.tap(lane.state, log_lik, thresholds[job], normal_deg),
+        return lane._replace(state=kernel.tap(lane.state, lik, thresholds[job], normal_deg, safe),
                              pose=pose)  # fmt: skip
 
     def conclude(lane: _Lane):
@@ -150,9 +153,13 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
         return active(lanes) & ~tapping(lanes)
 
     def tap_all(lanes):
-        tapped = jax.vmap(tap)(lanes)  # a tap changes a lane's state and pose, nothing else
-        state, pose = _select(tapping(lanes), (tapped.state, tapped.pose),
-                              (lanes.state, lanes.pose))  # fmt: skip
+        def take(safe):
+            tapped = jax.vmap(tap, (0, None))(lanes, safe)
+            return tapped, tapped.state.evidence.underflow
+
+        on = tapping(lanes)
+        tapped = tap_exactly(take, on)  # a tap changes a lane's state and pose, nothing else
+        state, pose = _select(on, (tapped.state, tapped.pose), (lanes.state, lanes.pose))
         return lanes._replace(state=state, pose=pose)
 
     def advance(carry):

@@ -60,10 +60,12 @@ class Perception(NamedTuple):
         init: ``() -> strategy_state``, before a run's first decision.
         prior: ``(strategy_state, xy [2]) -> (PerceptionState, strategy_state)``: a decision
             starts at ``xy`` from the strategy's prior.
-        tap: ``(PerceptionState, log_lik [n_classes], threshold, normal_deg=None) ->
-            PerceptionState``: one tap taken at ``state.xy``, then the move to the next (none once
-            the threshold is crossed) along ``normal_deg``, the edge's normal where a world knows
-            it, or (None) the perceived angle's, all a rig knows.
+        tap: ``(PerceptionState, lik, threshold, normal_deg=None, safe=False) ->
+            PerceptionState``: one tap taken at ``state.xy`` (its likelihood ``lik``, a
+            log-likelihood ``[n_classes]`` or a `palpate.inference.TapLikelihood`), then the move
+            to the next (none once the threshold is crossed) along ``normal_deg``, the edge's
+            normal where a world knows it, or (None) the perceived angle's, all a rig knows;
+            ``safe`` as in `palpate.inference.filter_step` (`palpate.inference.tap_exactly`).
         conclude: ``(strategy_state, PerceptionState) -> (strategy_state, Conclusion)``.
     """
 
@@ -85,8 +87,8 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
         zero = jnp.zeros((), jnp.int32)
         return PerceptionState(evidence.init(log_prior, classes), zero, xy), strategy_state
 
-    def tap(state, log_lik, threshold, normal_deg=None):
-        e = evidence.step(state.evidence, state.move, log_lik, threshold, classes)
+    def tap(state, lik, threshold, normal_deg=None, safe=False):
+        e = evidence.step(state.evidence, state.move, lik, threshold, classes, safe)
         move = jnp.where(e.crossed, 0, u_fix - e.position)  # Eq. 10, past the band's ends too
         if normal_deg is None:
             normal_deg = e.angle * classes.angle_step_deg

@@ -8,22 +8,24 @@ and the live loop drive the same `step` and `running`. Pure functions: jit and v
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import logsumexp
 
 from palpate.cores import usable_cores
 from palpate.inference.filtering import (
+    Belief,
+    TapLikelihood,
+    factor,
     filter_step,
     fold_belief,
+    log_belief,
     map_estimate,
-    normalise,
-    position_major,
 )
 from palpate.models.classes import ClassSpace
 from palpate.types import Array, ArrayLike, Bool, BoolScalar, Float, Int, IntScalar, Scalar
@@ -39,6 +41,7 @@ __all__ = [
     "posterior_marginals",
     "running",
     "step",
+    "tap_exactly",
 ]
 
 
@@ -46,22 +49,25 @@ class EvidenceState(NamedTuple):
     """A decision in progress.
 
     Attributes:
-        log_belief: the belief over the classes where the decision began, position-major
-            ``[n_classes]`` (`palpate.inference.filter_step`; `posterior` gives it over the
-            angle-major classes where the sensor is now).
+        belief: the belief over the classes where the decision began, a
+            `palpate.inference.Belief` (`palpate.inference.filter_step`; `posterior` gives it
+            over the angle-major classes where the sensor is now).
         moved: position classes the sensor moved since the decision began; int32.
         taps: taps taken so far; crossed: whether the largest angle marginal exceeds the
             threshold (Eq. 8).
         angle: the most probable angle class (Eq. 8-9); position: the most probable position
             now, as a position class (below 0 or past the band where the belief is off it).
+        underflow: whether the last tap's fast arithmetic may have underflowed
+            (`palpate.inference.filter_step`): such a tap is retaken safe (`tap_exactly`).
     """
 
-    log_belief: Float[Array, " n_classes"]
+    belief: Belief
     moved: Int[Array, ""]
     taps: Int[Array, ""]
     crossed: Bool[Array, ""]
     angle: Int[Array, ""]
     position: Int[Array, ""]
+    underflow: Bool[Array, ""]
 
 
 def check_thresholds(thresholds: Float[ArrayLike, ...], ndim: int | None = None) -> np.ndarray:
@@ -78,45 +84,56 @@ def check_thresholds(thresholds: Float[ArrayLike, ...], ndim: int | None = None)
 def init(log_prior: Float[Array, " n_classes"], classes: ClassSpace = ClassSpace()
          ) -> EvidenceState:  # fmt: skip
     """A decision before its first tap, from ``log_prior`` ``[n_classes]``."""
-    zero = jnp.zeros((), jnp.int32)
-    log_belief = position_major(jnp.asarray(log_prior), classes)
-    return EvidenceState(log_belief, zero, zero, jnp.zeros((), bool), zero, zero)
+    zero, no = jnp.zeros((), jnp.int32), jnp.zeros((), bool)
+    return EvidenceState(factor(jnp.asarray(log_prior), classes), zero, zero, no, zero, zero, no)
 
 
-def step(state: EvidenceState, move: IntScalar, log_lik: Float[Array, " n_classes"],
-         threshold: Scalar, classes: ClassSpace) -> EvidenceState:  # fmt: skip
+def step(state: EvidenceState, move: IntScalar,
+         lik: Float[Array, " n_classes"] | TapLikelihood, threshold: Scalar, classes: ClassSpace,
+         safe: bool = False) -> EvidenceState:  # fmt: skip
     """One tap: the sensor moved ``move`` position classes since the last tap (the filter's
-    transition), then Bayes with the tap's ``log_lik`` ``[n_classes]`` and the decision rule
-    (Eq. 8) at ``threshold``."""
+    transition), then Bayes with the tap's likelihood (its ``log P(z | c)`` ``[n_classes]`` or
+    a `palpate.inference.TapLikelihood`) and the decision rule (Eq. 8) at ``threshold``;
+    ``safe`` as in `palpate.inference.filter_step`."""
     moved = state.moved + move
-    log_belief, position_probs, angle_probs = filter_step(state.log_belief, moved, log_lik,
-                                                          classes)  # fmt: skip
-    return EvidenceState(log_belief, moved, state.taps + 1, angle_probs.max() > threshold,
-                         jnp.argmax(angle_probs), jnp.argmax(position_probs) + moved)  # fmt: skip
+    belief, position_probs, angle_probs, underflow = filter_step(state.belief, moved, lik,
+                                                                 classes, safe)  # fmt: skip
+    return EvidenceState(belief, moved, state.taps + 1, angle_probs.max() > threshold,
+                         jnp.argmax(angle_probs), jnp.argmax(position_probs) + moved,
+                         underflow)  # fmt: skip
+
+
+def tap_exactly(take: Callable[[bool], tuple[Any, Bool[Array, " batch"]]],
+                tapping: Bool[Array, " batch"]) -> Any:  # fmt: skip
+    """A batch's taps: ``take(safe)`` gives them (any pytree) and each one's
+    `EvidenceState.underflow`; they are taken fast, and retaken safe where any ``tapping`` one
+    underflowed. A `jax.lax.cond` outside the batch's vmap, so the safe taps cost only then."""
+    fast, underflow = take(False)
+    return jax.lax.cond((underflow & tapping).any(), lambda: take(True)[0], lambda: fast)
 
 
 def posterior(state: EvidenceState, classes: ClassSpace) -> Float[Array, " n_classes"]:
     """The decision's belief over the classes where the sensor is now (Eq. 1), normalised."""
-    return fold_belief(state.log_belief, state.moved, classes)
+    return fold_belief(log_belief(state.belief), state.moved, classes)
 
 
 def posterior_marginals(
     state: EvidenceState, classes: ClassSpace
 ) -> tuple[Float[Array, " n_positions"], Float[Array, " n_angles"]]:
     """The marginals of `posterior` (Eq. 6-7), ``[n_positions]`` and ``[n_angles]``, without
-    folding it: the start classes' marginals, one exponential a class, the positions then moved
-    (those past either end of the band piled on the end's class); a move leaves the angles be."""
-    _, start_positions, angles = normalise(state.log_belief, classes)
+    folding it: the start positions' marginal, the positions then moved (those past either end
+    of the band piled on the end's class); a move leaves the angles be."""
+    angles = jnp.exp(state.belief.log_angles)
+    start_positions = state.belief.positions @ angles
     k = classes.n_positions
     now = jnp.clip(jnp.arange(k) + state.moved, 0, k - 1)  # where each start position is now
     return start_positions @ (now[:, None] == jnp.arange(k)), angles
 
 
 def posterior_log_angles(state: EvidenceState, classes: ClassSpace) -> Float[Array, " n_angles"]:
-    """The angle marginal of `posterior` as log-probabilities ``[n_angles]``, in log space (no
-    angle's underflows): a move leaves the angles be, so no fold is needed."""
-    grid = state.log_belief.reshape(classes.n_positions, classes.n_angles)
-    return logsumexp(grid, axis=0)
+    """The angle marginal of `posterior` as log-probabilities ``[n_angles]``, kept in log space
+    (no angle's underflows): a move leaves the angles be, so no fold is needed."""
+    return state.belief.log_angles
 
 
 def running(state: EvidenceState, max_taps: int) -> BoolScalar:
@@ -144,7 +161,7 @@ class Decision(NamedTuple):
 
 
 def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
-           log_liks: Float[ArrayLike, "*batch n_taps n_classes"],
+           log_liks: Float[ArrayLike, "*batch n_taps n_classes"] | TapLikelihood,
            threshold: Float[ArrayLike, ""] | Float[ArrayLike, " n_thresholds"], *,
            max_taps: int | None = None, moves: Int[ArrayLike, "*batch n_taps"] | None = None,
            classes: ClassSpace = ClassSpace(), block: int | None = None) -> Decision:  # fmt: skip
@@ -152,7 +169,10 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
 
     Args:
         log_prior: ``[..., n_classes]``.
-        log_liks: ``[..., n_taps, n_classes]``, the likelihood of each tap in turn.
+        log_liks: ``[..., n_taps, n_classes]``, the likelihood of each tap in turn; or a
+            `palpate.inference.TapLikelihood` of fields ``[..., n_taps, n_classes]`` and
+            ``[..., n_taps, n_angles]`` (`palpate.inference.tap_likelihood`), which spares the
+            filter an exponential a class and tap.
         threshold: the belief threshold beta in [0, 1], or a vector ``[n_thresholds]`` of them
             (one episode per threshold, in one call).
         max_taps: the cap on taps (default: all of ``log_liks``).
@@ -168,27 +188,35 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
     Returns:
         a `Decision`.
     """
-    log_prior, log_liks = jnp.asarray(log_prior), jnp.asarray(log_liks)
+    log_prior = jnp.asarray(log_prior)
+    if isinstance(log_liks, TapLikelihood):
+        liks = TapLikelihood(*map(jnp.asarray, log_liks))
+        values = liks.ratios
+        if liks.log_scales.shape != (*values.shape[:-1], classes.n_angles):
+            raise ValueError(f"log_liks.log_scales must have shape {values.shape[:-1]} + "
+                             f"({classes.n_angles},), got {liks.log_scales.shape}")  # fmt: skip
+    else:
+        liks = values = jnp.asarray(log_liks)
     if log_prior.shape[-1:] != (classes.n_classes,):
         raise ValueError(
             f"log_prior must have shape [..., {classes.n_classes}], got {log_prior.shape}"
         )
-    if log_liks.ndim < 2 or log_liks.shape[-1] != classes.n_classes:
+    if values.ndim < 2 or values.shape[-1] != classes.n_classes:
         raise ValueError(
-            f"log_liks must have shape [..., n_taps, {classes.n_classes}], got {log_liks.shape}"
+            f"log_liks must have shape [..., n_taps, {classes.n_classes}], got {values.shape}"
         )
-    if bool(_any_nan(log_liks)) or bool(_any_nan(log_prior)):
+    if any(bool(_any_nan(x)) for x in (*jax.tree.leaves(liks), log_prior)):
         raise ValueError("log_prior and log_liks must not hold NaN")
-    n_taps = log_liks.shape[-2]
+    n_taps = values.shape[-2]
     max_taps = n_taps if max_taps is None else int(max_taps)
     if not 1 <= max_taps <= n_taps:
         raise ValueError(f"max_taps must be in [1, {n_taps}] (the taps given), got {max_taps}")
     threshold = check_thresholds(threshold)
-    moves = jnp.zeros(log_liks.shape[:-1], jnp.int32) if moves is None else jnp.asarray(moves)
-    if moves.shape != log_liks.shape[:-1]:
-        raise ValueError(f"moves must have shape {log_liks.shape[:-1]}, got {moves.shape}")
-    batch, n_episodes = log_liks.shape[:-2], int(np.prod(log_liks.shape[:-2], dtype=int))
-    log_liks = log_liks.reshape(n_episodes, n_taps, classes.n_classes)
+    moves = jnp.zeros(values.shape[:-1], jnp.int32) if moves is None else jnp.asarray(moves)
+    if moves.shape != values.shape[:-1]:
+        raise ValueError(f"moves must have shape {values.shape[:-1]}, got {moves.shape}")
+    batch, n_episodes = values.shape[:-2], int(np.prod(values.shape[:-2], dtype=int))
+    liks = jax.tree.map(lambda x: x.reshape(n_episodes, n_taps, x.shape[-1]), liks)
     moves = moves.reshape(n_episodes, n_taps)
     if log_prior.ndim > 1:  # one prior per episode; a single one is not copied for each
         log_prior = jnp.broadcast_to(log_prior, (*batch, classes.n_classes)).reshape(n_episodes, -1)
@@ -196,7 +224,7 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
     cores = _cores(n_episodes, block)
     size = -(-n_episodes // cores)  # episodes a share: the last overlaps the one before
     starts = tuple(min(c * size, n_episodes - size) for c in range(cores))
-    share = partial(_decide, log_prior, log_liks, moves=moves, size=size, max_taps=max_taps,
+    share = partial(_decide, log_prior, liks, moves=moves, size=size, max_taps=max_taps,
                     classes=classes, block=block)  # fmt: skip
     axis = threshold.ndim  # the episodes' in the results: after the thresholds', if a vector
     if axis == 1:
@@ -255,14 +283,15 @@ def _cores(n_episodes: int, block: int) -> int:
 
 
 @partial(jax.jit, static_argnames=("size", "max_taps", "classes", "block"))
-def _decide(log_prior, log_liks, threshold, first, *, moves, size, max_taps, classes, block):
+def _decide(log_prior, liks, threshold, first, *, moves, size, max_taps, classes, block):
     """`decide` for one threshold on the ``size`` episodes from ``first`` on, ``block`` at a
     time, each block tap by tap until its last episode is decided: an episode's taps are in step
-    with its block's while it runs, so a block's tap is one slice of ``log_liks``, not a gather.
+    with its block's while it runs, so a block's tap is one slice of ``liks``, not a gather.
 
     Args:
         log_prior: ``[n_classes]``, every episode's, or ``[n_episodes, n_classes]``.
-        log_liks: ``[n_episodes, n_taps, n_classes]``; moves: ``[n_episodes, n_taps]``.
+        liks: ``[n_episodes, n_taps, n_classes]`` log-likelihoods, or a `TapLikelihood` of
+            such fields (``[..., n_angles]`` the scales'); moves: ``[n_episodes, n_taps]``.
 
     Returns:
         a `Decision` of the ``size`` episodes.
@@ -274,11 +303,19 @@ def _decide(log_prior, log_liks, threshold, first, *, moves, size, max_taps, cla
 
         def tap(carry):
             t, state = carry
-            taps = jax.lax.dynamic_slice(log_liks, (start, t, 0), (block, 1, classes.n_classes))
-            moved = jax.lax.dynamic_slice(moves, (start, t), (block, 1))
-            tapped = jax.vmap(step, (0, 0, 0, None, None))(state, moved[:, 0], taps[:, 0],
-                                                           threshold, classes)  # fmt: skip
+            lik = jax.tree.map(lambda x: jax.lax.dynamic_slice(x, (start, t, 0),
+                                                               (block, 1, x.shape[-1]))[:, 0],
+                               liks)  # fmt: skip
+            moved = jax.lax.dynamic_slice(moves, (start, t), (block, 1))[:, 0]
             on = jax.vmap(running, (0, None))(state, max_taps)
+
+            def take(safe):
+                tapped = jax.vmap(partial(step, safe=safe), (0, 0, 0, None, None))(
+                    state, moved, lik, threshold, classes
+                )
+                return tapped, tapped.underflow
+
+            tapped = tap_exactly(take, on)
             return t + 1, jax.tree.map(
                 lambda a, b: jnp.where(on.reshape(-1, *[1] * (a.ndim - 1)), a, b), tapped, state
             )
@@ -300,5 +337,5 @@ def _decide(log_prior, log_liks, threshold, first, *, moves, size, max_taps, cla
                             out, decision)  # fmt: skip
 
     out = Decision(*[jnp.zeros(size, d) for d in (jnp.int32, bool, jnp.int32, jnp.int32)],
-                   jnp.zeros((size, classes.n_classes), log_liks.dtype))  # fmt: skip
+                   jnp.zeros((size, classes.n_classes), jnp.float32))  # fmt: skip
     return jax.lax.fori_loop(0, -(-size // block), filter_block, out)

@@ -1,19 +1,25 @@
-"""Exact recursive Bayesian filtering over the classes (Eq. 1, 5-9), in log space.
+"""Exact recursive Bayesian filtering over the classes (Eq. 1, 5-9).
 
 Pure jitted functions, batched over any leading dims. A belief is a normalised log-probability
 ``[..., n_classes]`` over angle-major class indices (see `palpate.models.ClassSpace`). Within a
 decision the sensor moves; the filter keeps its belief over the classes where the decision
 *began* and the sensor's displacement since, so a move is one integer, not a shift of the
 belief, and a sensor moved off the band and back is where it went, however far
-(`filter_step`, `fold_belief`). That belief alone is position-major (`position_major`): a tap's
-angle marginal then adds up rows of 72 contiguous floats, which XLA vectorises, where over
-angle-major classes it summed runs of 18 (docs/performance.md). Working in log space, no number
-of taps underflows.
+(`filter_step`, `fold_belief`).
+
+The filter's own belief is factored by the class hierarchy (`Belief`): the angles'
+log-probabilities, and each angle's distribution of positions as probabilities, position-major
+(a tap's sums over positions then add rows of 72 contiguous floats, which XLA vectorises). A
+tap's likelihood comes scaled angle by angle (`TapLikelihood`, which a table of recorded taps
+holds ready), so a tap costs multiplications and sums, no exponential a class, and the angles'
+tails stay in log space, where no number of taps underflows them; a tap whose products
+underflow within an angle is retaken in log space (`filter_step`'s ``safe``).
 """
 
 from __future__ import annotations
 
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,18 +27,22 @@ import numpy as np
 from jax.scipy.special import logsumexp
 
 from palpate.models.classes import ClassSpace
-from palpate.types import Array, ArrayLike, Float, Int, LogBelief
+from palpate.types import Array, ArrayLike, Bool, Float, Int, LogBelief
 
 __all__ = [
+    "Belief",
+    "TapLikelihood",
     "angle_major",
     "angle_marginal",
     "filter_step",
+    "factor",
     "fold_belief",
     "log_angle_marginal",
+    "log_belief",
     "map_estimate",
     "marginals",
-    "normalise",
     "position_major",
+    "tap_likelihood",
     "update",
 ]
 
@@ -108,16 +118,75 @@ def angle_major(log_belief: LogBelief, classes: ClassSpace = ClassSpace()) -> Lo
     return _transposed(log_belief, classes.n_positions, classes.n_angles)
 
 
-def _seen(log_lik: LogBelief, moved: Int[ArrayLike, "*batch"], classes: ClassSpace) -> LogBelief:
-    """A tap's log-likelihood (angle-major) as each start class sees it, position-major: the class
-    that started at position ``p`` is now at ``p + moved``, and a tap past either end of the band
-    is the end's. XLA's CPU runs this gather and transposition as one copy, three times as fast
-    as a gather of the position-major classes themselves."""
+def _seen(values: LogBelief, moved: Int[ArrayLike, "*batch"], classes: ClassSpace) -> LogBelief:
+    """A tap's values over the (angle-major) classes, its log-likelihood or its ratios, as each
+    start class sees them, position-major: the class that started at position ``p`` is now at
+    ``p + moved``, and a tap past either end of the band is the end's. XLA's CPU runs this
+    gather and transposition as one copy, three times as fast as a gather of the position-major
+    classes themselves."""
     k = classes.n_positions
-    grid = _grid(log_lik, classes)
+    grid = _grid(values, classes)
     index = jnp.clip(jnp.arange(k) + jnp.asarray(moved, jnp.int32)[..., None], 0, k - 1)
     seen = jnp.take_along_axis(grid, jnp.broadcast_to(index[..., None, :], grid.shape), -1)
-    return jnp.swapaxes(seen, -1, -2).reshape(log_lik.shape)
+    return jnp.swapaxes(seen, -1, -2).reshape(values.shape)
+
+
+class Belief(NamedTuple):
+    """A belief over the classes, factored by the class hierarchy: what the filter keeps.
+
+    Attributes:
+        log_angles: the angle marginal (Eq. 7) as normalised log-probabilities
+            ``[..., n_angles]``.
+        positions: each angle's distribution of positions, ``[..., n_positions, n_angles]``
+            probabilities, every angle's column summing to 1 (uniform where the angle has none).
+    """
+
+    log_angles: Float[Array, "*batch n_angles"]
+    positions: Float[Array, "*batch n_positions n_angles"]
+
+
+class TapLikelihood(NamedTuple):
+    """A tap's likelihood over the classes, scaled angle by angle:
+    ``P(z | c) = ratios[c] * exp(log_scales[angle of c])`` (`tap_likelihood`).
+
+    Attributes:
+        ratios: ``[..., n_classes]`` over angle-major classes, in [0, 1]: 1 at each angle's
+            likeliest position.
+        log_scales: ``[..., n_angles]``, each angle's largest log-likelihood.
+    """
+
+    ratios: Float[Array, "*batch n_classes"]
+    log_scales: Float[Array, "*batch n_angles"]
+
+
+@partial(jax.jit, static_argnames="classes")
+def tap_likelihood(log_lik: LogBelief, classes: ClassSpace = ClassSpace()) -> TapLikelihood:
+    """A tap's ``log P(z | c)`` ``[..., n_classes]`` as a `TapLikelihood`: one exponential a
+    class, which a table of recorded taps pays once, not at every tap."""
+    grid = _grid(log_lik, classes)
+    scale = grid.max(-1)
+    ratios = jnp.exp(grid - jnp.where(jnp.isfinite(scale), scale, 0.0)[..., None])
+    return TapLikelihood(ratios.reshape(log_lik.shape), scale)
+
+
+@partial(jax.jit, static_argnames="classes")
+def factor(log_belief: LogBelief, classes: ClassSpace = ClassSpace()) -> Belief:
+    """A belief ``[..., n_classes]`` (angle-major log-probabilities, normalised or not) as a
+    normalised `Belief`."""
+    grid = _grid(log_belief, classes)
+    log_angles = logsumexp(grid, axis=-1)
+    held = jnp.isfinite(log_angles)[..., None]  # an angle with no probability: positions uniform
+    positions = jnp.where(held, jnp.exp(grid - jnp.where(held, log_angles[..., None], 0.0)),
+                          1.0 / classes.n_positions)  # fmt: skip
+    return Belief(log_angles - logsumexp(log_angles, axis=-1, keepdims=True),
+                  jnp.swapaxes(positions, -1, -2))  # fmt: skip
+
+
+def log_belief(belief: Belief) -> LogBelief:
+    """A `Belief` as log-probabilities over position-major classes ``[..., n_classes]`` (index
+    ``position * n_angles + angle``; `angle_major` turns them)."""
+    log_classes = belief.log_angles[..., None, :] + jnp.log(belief.positions)
+    return log_classes.reshape(*log_classes.shape[:-2], -1)
 
 
 @partial(jax.jit, static_argnames="classes")
@@ -149,34 +218,64 @@ def fold_belief(log_belief: LogBelief, moved: Int[ArrayLike, "*batch"],
     return jnp.swapaxes(folded, -1, -2).reshape(log_belief.shape)
 
 
-def filter_step(log_belief: LogBelief, moved: Int[ArrayLike, "*batch"], log_lik: LogBelief,
-                classes: ClassSpace
-                ) -> tuple[LogBelief, Float[Array, "*batch n_positions"],
-                           Float[Array, "*batch n_angles"]]:  # fmt: skip
-    """One tap of the filter, fused: Bayes with the tap's ``log_lik`` as each start class sees it
-    (`_seen`), the normalisation and both marginals, from one exponential per class.
+_TINY = 1e-30
+"""Below this an angle's sum over positions (`filter_step`) may have lost terms to float32's
+underflow (1.2e-38): 18 terms of at least a 1e-8th of it lose at most their own size."""
+
+
+def filter_step(belief: Belief, moved: Int[ArrayLike, "*batch"], lik: TapLikelihood | LogBelief,
+                classes: ClassSpace, safe: bool = False
+                ) -> tuple[Belief, Float[Array, "*batch n_positions"],
+                           Float[Array, "*batch n_angles"], Bool[Array, "*batch"]]:  # fmt: skip
+    """One tap of the filter, fused: Bayes with the tap's likelihood as each start class sees it
+    (`_seen`), each angle's positions renormalised (the angle's evidence into its log belief),
+    and both marginals. The fast arithmetic multiplies probabilities; ``safe`` adds logarithms
+    instead, exact however far down a product falls, for a tap the fast one flags.
 
     Args:
-        log_belief: normalised, over the start classes, position-major ``[..., n_classes]``.
+        belief: over the start classes (`Belief`).
         moved: integer ``[...]``, position classes the sensor moved since the decision began.
-        log_lik: the tap's ``log P(z | c)`` over the (angle-major) classes, ``[..., n_classes]``.
+        lik: the tap's `TapLikelihood`, fields ``[..., n_classes]`` and ``[..., n_angles]``, or
+            its ``log P(z | c)`` ``[..., n_classes]``, then scaled here (`tap_likelihood`: an
+            exponential a class), and the safe arithmetic exact where a ratio underflows.
+        safe: a static flag, the arithmetic in logarithms (twice as slow).
 
     Returns:
-        ``(log_posterior, position_marginal [..., n_positions], angle_marginal
-        [..., n_angles])``, the posterior position-major, the position marginal over the start
-        positions (a sensor's position now is its start position plus ``moved``).
+        ``(posterior, position_marginal [..., n_positions], angle_marginal [..., n_angles],
+        underflow [...])``: the position marginal over the start positions (a sensor's position
+        now is its start position plus ``moved``); ``underflow`` where an angle's products may
+        have underflowed in the fast arithmetic (never with ``safe``): retake the tap safe.
     """
-    return normalise(log_belief + _seen(log_lik, moved, classes), classes)
-
-
-def normalise(joint: LogBelief, classes: ClassSpace
-              ) -> tuple[LogBelief, Float[Array, "*batch n_positions"],
-                         Float[Array, "*batch n_angles"]]:  # fmt: skip
-    """A position-major belief ``[..., n_classes]``, not normalised, normalised, and its position
-    and angle marginals, from one exponential per class (`filter_step`'s outputs)."""
-    peak = jnp.max(joint, axis=-1, keepdims=True)
-    scaled = jnp.exp(joint - peak)
-    grid = scaled.reshape(*scaled.shape[:-1], classes.n_positions, classes.n_angles)
-    angles = grid.sum(-2)
-    total = angles.sum(-1, keepdims=True)
-    return joint - peak - jnp.log(total), grid.sum(-1) / total, angles / total
+    k, n = classes.n_positions, classes.n_angles
+    log_lik = None
+    if not isinstance(lik, TapLikelihood):
+        log_lik, lik = lik, tap_likelihood(lik, classes)
+    seen = _seen(lik.ratios, moved, classes).reshape(*lik.ratios.shape[:-1], k, n)
+    if safe:
+        if log_lik is None:
+            log_seen = jnp.log(seen)
+        else:  # exact where a ratio underflows
+            scale = jnp.where(jnp.isfinite(lik.log_scales), lik.log_scales, 0.0)
+            log_seen = _seen(log_lik, moved, classes).reshape(seen.shape) - scale[..., None, :]
+        log_joint = jnp.log(belief.positions) + log_seen
+        log_z = logsumexp(log_joint, axis=-2)
+        positions = jnp.exp(log_joint - log_z[..., None, :])
+    else:
+        joint = belief.positions * seen
+        z = joint.sum(-2)
+        log_z = jnp.log(z)
+        positions = joint / z[..., None, :]
+    ruled_out = ~jnp.isfinite(log_z)[..., None, :]  # the tap allows none of an angle's positions
+    positions = jnp.where(ruled_out, 1.0 / k, positions)
+    log_angles = belief.log_angles + lik.log_scales + log_z
+    peak = jnp.max(log_angles, axis=-1, keepdims=True)
+    scaled = jnp.exp(log_angles - peak)
+    total = scaled.sum(-1, keepdims=True)
+    angles = scaled / total
+    underflow = jnp.zeros(angles.shape[:-1], bool)
+    if not safe:
+        held = jnp.isfinite(belief.log_angles) & jnp.isfinite(lik.log_scales)
+        underflow = ((z < _TINY) & held).any(-1)
+    position_probs = jnp.einsum("...ka,...a->...k", positions, angles)
+    return (Belief(log_angles - peak - jnp.log(total), positions), position_probs, angles,
+            underflow)  # fmt: skip

@@ -19,7 +19,12 @@ import numpy as np
 
 from palpate.exploration.contour import following_defaults, tangent_step
 from palpate.exploration.perception import active_perception
-from palpate.inference.evidence import check_thresholds, posterior_marginals, running
+from palpate.inference.evidence import (
+    check_thresholds,
+    posterior_marginals,
+    running,
+    tap_exactly,
+)
 from palpate.models.classes import ClassSpace
 from palpate.models.data import N_SAMPLES, N_TAXELS
 from palpate.world.objects import Circle
@@ -74,9 +79,16 @@ class LivePerception:
         def tap(params, state, taps, threshold):
             """The state after a tap, whether it is still running, and whether it is sound (a
             finite next move and a belief not -inf everywhere), in one dispatch."""
-            state = kernel.tap(state, likelihood.log_likelihood(params, taps), threshold)
-            sound = jnp.isfinite(state.xy).all() & jnp.isfinite(state.evidence.log_belief).any()
-            return state, running(state.evidence, max_taps), sound
+            log_lik = likelihood.log_likelihood(params, taps)
+
+            def take(safe):
+                tapped = kernel.tap(state, log_lik, threshold, safe=safe)
+                return tapped, tapped.evidence.underflow
+
+            after = tap_exactly(take, True)
+            sound = (jnp.isfinite(after.xy).all()
+                     & jnp.isfinite(after.evidence.belief.log_angles).any())  # fmt: skip
+            return after, running(after.evidence, max_taps), sound
 
         def conclude(strategy_state, state):
             strategy_state, conclusion = kernel.conclude(strategy_state, state)

@@ -1,8 +1,12 @@
+from typing import NamedTuple
+
 import jax
 import numpy as np
 import pytest
 
 from palpate.exploration import DatasetEnvironment, SimulatedEnvironment
+from palpate.exploration.environments import SCALED_SPAN
+from palpate.inference import TapLikelihood
 from palpate.models import ClassSpace, HistogramLikelihood
 
 SPACE = ClassSpace()
@@ -56,4 +60,32 @@ def test_dataset_observer_is_the_likelihood_of_the_drawn_tap(environment, defaul
     observe = environment.observer(likelihood, params)
     key = jax.random.PRNGKey(5)
     expected = likelihood.log_likelihood(params, environment.tap(key, 200.0, -1.2))
-    np.testing.assert_allclose(observe(key, 200.0, -1.2), expected, rtol=1e-5, atol=1e-6)
+    got = observe(key, 200.0, -1.2)  # scaled angle by angle for the filter
+    grid = np.asarray(expected).reshape(SPACE.n_angles, SPACE.n_positions)
+    np.testing.assert_allclose(got.log_scales, grid.max(-1), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.log(got.ratios) + np.repeat(got.log_scales, SPACE.n_positions),
+                               expected, rtol=1e-5, atol=1e-5)  # fmt: skip
+
+
+class _Sharpened(NamedTuple):
+    """The histogram's log-likelihood times ``factor``: taps that rule classes out by more."""
+
+    factor: float
+
+    def log_likelihood(self, params, taps):
+        return self.factor * HistogramLikelihood().log_likelihood(params, taps)
+
+
+def test_a_table_is_scaled_only_where_float32_holds_its_ratios(environment, default_pair):
+    """The histogram's taps span at most 20 nats within an angle; ten times as sharp, they span
+    more than `SCALED_SPAN`, and the table stays in logarithms."""
+    params = HistogramLikelihood().fit(default_pair[0])
+    key = jax.random.PRNGKey(6)
+    for factor in (1.0, 10.0):
+        expected = _Sharpened(factor).log_likelihood(params, environment.tap(key, 95.0, 0.4))
+        got = environment.observer(_Sharpened(factor), params)(key, 95.0, 0.4)
+        assert isinstance(got, TapLikelihood) == (factor == 1.0)
+        if factor == 1.0:
+            assert float(np.log(got.ratios).min()) >= -SCALED_SPAN
+            got = np.log(got.ratios) + np.repeat(got.log_scales, SPACE.n_positions)
+        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-4)

@@ -9,10 +9,14 @@ from palpate.inference import (
     angle_major,
     angle_marginal,
     decide,
+    factor,
+    filter_step,
     fold_belief,
+    log_belief,
     map_estimate,
     marginals,
     position_major,
+    tap_likelihood,
     update,
 )
 from tests.inference.brute_force import SMALL, SPACE, brute_force_fold, random_belief
@@ -93,3 +97,81 @@ def test_a_sensor_moved_off_the_band_and_back_is_where_the_filter_says():
         for j in range(k):
             expected[:, seen[2][j]] += initial[:, j]
         np.testing.assert_allclose(np.exp(filtered), expected.ravel(), atol=1e-6)
+
+
+def brute_force_tap(log_prior, log_lik, moved, classes):
+    """Eq. 1 over the start classes in float64 logarithms, the tap seen where each start class
+    has moved to: the posterior's (angle-major) log-probabilities."""
+    k = classes.n_positions
+    seen = np.clip(np.arange(k) + moved, 0, k - 1)
+    joint = np.asarray(log_prior, float) + log_lik.reshape(classes.n_angles, k)[:, seen].ravel()
+    return joint - logsumexp(joint)
+
+
+def test_a_belief_factored_and_back_is_the_same_belief():
+    belief = random_belief(np.random.default_rng(10), (3,), SMALL)
+    belief[0, : SMALL.n_positions] = -np.inf  # an angle with no probability
+    factored = factor(belief, SMALL)
+    grid = np.exp(belief.astype(float)).reshape(3, SMALL.n_angles, SMALL.n_positions)
+    grid /= grid.sum((-2, -1), keepdims=True)  # normalised
+    np.testing.assert_allclose(np.exp(factored.log_angles), grid.sum(-1), atol=1e-6)
+    np.testing.assert_allclose(factored.positions.sum(-2), 1.0, rtol=1e-6)
+    np.testing.assert_allclose(factored.positions[0, :, 0], 1 / SMALL.n_positions)  # uniform
+    np.testing.assert_allclose(np.exp(angle_major(log_belief(factored), SMALL)),
+                               grid.reshape(3, -1), atol=1e-6)  # fmt: skip
+
+
+def test_a_taps_likelihood_is_scaled_angle_by_angle():
+    log_lik = np.random.default_rng(11).normal(scale=30.0, size=(2, SPACE.n_classes))
+    lik = tap_likelihood(log_lik.astype(np.float32))
+    grid = log_lik.reshape(2, SPACE.n_angles, SPACE.n_positions)
+    np.testing.assert_allclose(lik.log_scales, grid.max(-1), rtol=1e-6)
+    ratios = np.asarray(lik.ratios).reshape(grid.shape)
+    np.testing.assert_allclose(ratios.max(-1), 1.0)
+    np.testing.assert_allclose(ratios, np.exp(grid - grid.max(-1, keepdims=True)), rtol=1e-5,
+                               atol=1e-7)  # fmt: skip
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**16), moved=st.integers(-6, 6), scale=st.sampled_from([0.5, 5.0]),
+       scaled=st.booleans(), safe=st.booleans())  # fmt: skip
+def test_a_filter_step_is_bayes_rule_over_the_start_classes(seed, moved, scale, scaled, safe):
+    """From a log-likelihood or its `TapLikelihood`, in fast or safe arithmetic: the posterior,
+    its marginals (the positions the start positions') against float64 enumeration."""
+    rng = np.random.default_rng(seed)
+    prior = random_belief(rng, classes=SMALL)
+    log_lik = rng.normal(scale=scale, size=SMALL.n_classes).astype(np.float32)
+    lik = tap_likelihood(log_lik, SMALL) if scaled else log_lik
+    belief, positions, angles, underflow = filter_step(factor(prior, SMALL), moved, lik, SMALL,
+                                                       safe)  # fmt: skip
+    expected = np.exp(brute_force_tap(prior, log_lik, moved, SMALL))
+    grid = expected.reshape(SMALL.n_angles, SMALL.n_positions)
+    np.testing.assert_allclose(np.exp(angle_major(log_belief(belief), SMALL)), expected,
+                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(angles, grid.sum(1), atol=1e-6)
+    np.testing.assert_allclose(positions, grid.sum(0), atol=1e-6)
+    assert not bool(underflow)
+
+
+def test_a_tap_whose_products_underflow_is_flagged_and_exact_in_safe_arithmetic():
+    """The belief holds angle 0 at its first position by 80 nats, the tap rules that position
+    out by 200: every product of the angle is below 1e-30 (float32's smallest is 1.2e-38, 87
+    nats), so the fast arithmetic flags the tap, the safe one keeps the angle's log-probability
+    to float64's, and `decide` retakes the tap safe."""
+    rng = np.random.default_rng(12)
+    k = SMALL.n_positions
+    prior = rng.normal(size=SMALL.n_classes)
+    prior[:k] = [0.0, *[-80.0] * (k - 1)]
+    prior = (prior - logsumexp(prior)).astype(np.float32)
+    log_lik = rng.normal(size=SMALL.n_classes).astype(np.float32)
+    log_lik[:k] = [-200.0, *[0.0] * (k - 1)]
+    expected = brute_force_tap(prior, log_lik, 0, SMALL)
+    *_, underflow = filter_step(factor(prior, SMALL), 0, log_lik, SMALL)
+    assert bool(underflow)
+    safe, *_, flagged = filter_step(factor(prior, SMALL), 0, log_lik, SMALL, safe=True)
+    assert not bool(flagged)
+    log_angles = logsumexp(expected.reshape(SMALL.n_angles, -1), axis=1)
+    np.testing.assert_allclose(safe.log_angles, log_angles, rtol=1e-5)
+    got = np.asarray(decide(prior, log_lik[None], 1.0, classes=SMALL).log_posterior, float)
+    np.testing.assert_allclose(logsumexp(got.reshape(SMALL.n_angles, -1), axis=1), log_angles,
+                               rtol=1e-5)  # fmt: skip
