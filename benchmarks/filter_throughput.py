@@ -165,8 +165,7 @@ def main() -> None:
 
     print(f"device: {jax.devices()[0].device_kind}")
     print(f"{'measure':<52}{'palpate':>12}{'NumPy':>12}{'ratio':>8}{'dynamax':>12}{'ratio':>8}")
-    for name, ours, theirs in (("log-likelihoods", palpate_s, numpy_s),
-                               ("scaled", scaled_s, numpy_scaled_s)):  # fmt: skip
+    for name, ours, theirs in (("log", palpate_s, numpy_s), ("scaled", scaled_s, numpy_scaled_s)):
         print(
             f"{f'throughput, class-updates/s (decide, moves, {name})':<52}"
             f"{updates / ours:>12.3g}{updates / theirs:>12.3g}{theirs / ours:>8.1f}"

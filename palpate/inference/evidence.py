@@ -167,6 +167,10 @@ def decide(log_prior: Float[ArrayLike, "*batch n_classes"],
            classes: ClassSpace = ClassSpace(), block: int | None = None) -> Decision:  # fmt: skip
     """Accumulate evidence tap by tap until the largest angle marginal exceeds ``threshold``.
 
+    Exact to float32 while each angle's positions stay within 87 nats of its best (a position
+    further down is ruled out: `palpate.inference.filter_step`); the angles themselves are kept
+    in log space, however far down.
+
     Args:
         log_prior: ``[..., n_classes]``.
         log_liks: ``[..., n_taps, n_classes]``, the likelihood of each tap in turn; or a

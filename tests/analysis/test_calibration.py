@@ -162,7 +162,10 @@ def test_fixed_pose_decides_each_threshold_on_the_same_taps():
     offset = classes.displacements_mm[47] - classes.edge_mm  # the middle step of class 9
     errors, capped = np.zeros((3, len(angles))), np.zeros((3, len(angles)), bool)
     for e, a in enumerate(angles):
-        rows = np.array([observe(keys[e, t], a * 5.0, offset) for t in range(4)], float)
+        taps = [observe(keys[e, t], a * 5.0, offset) for t in range(4)]  # scaled per angle
+        k = classes.n_positions
+        rows = np.array([np.log(np.asarray(tap.ratios, float)) + np.repeat(tap.log_scales, k)
+                         for tap in taps])  # fmt: skip
         log_post = np.cumsum(rows, 0)
         post = np.exp(log_post - log_post.max(1, keepdims=True))
         post = (post / post.sum(1, keepdims=True)).reshape(4, classes.n_angles, -1).sum(-1)
