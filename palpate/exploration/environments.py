@@ -124,8 +124,8 @@ class DatasetEnvironment(_TapObserver):
         jitted experiment, not a constant XLA would fold (36 MB for the default dataset). The
         table is scaled for the filter (`palpate.inference.tap_likelihood`: the exponentials
         paid here, not at every tap) where no tap's log-likelihood spans more than `SCALED_SPAN`
-        nats within an angle; a table that does stays in logarithms, which the filter keeps
-        exact however far down a tap puts a class."""
+        nats within an angle; a table that does stays in logarithms, which the filter scales
+        tap by tap, retaking in logarithms a tap whose products underflow."""
         table = self.log_likelihood_table(likelihood, params)
         grid = table.reshape(*table.shape[:-1], self.classes.n_angles, -1)
         if float(jnp.max(grid.max(-1) - grid.min(-1))) <= SCALED_SPAN:

@@ -13,7 +13,8 @@ log-probabilities, and each angle's distribution of positions as probabilities, 
 tap's likelihood comes scaled angle by angle (`TapLikelihood`, which a table of recorded taps
 holds ready), so a tap costs multiplications and sums, no exponential a class, and the angles'
 tails stay in log space, where no number of taps underflows them; a tap whose products
-underflow within an angle is retaken in log space (`filter_step`'s ``safe``).
+underflow within an angle is retaken in log space (`filter_step`'s ``safe``). The positions are
+float32 probabilities: one more than 87 nats below its angle's best is 0, and stays so.
 """
 
 from __future__ import annotations
@@ -220,7 +221,7 @@ def fold_belief(log_belief: LogBelief, moved: Int[ArrayLike, "*batch"],
 
 _TINY = 1e-30
 """Below this an angle's sum over positions (`filter_step`) may have lost terms to float32's
-underflow (1.2e-38): 18 terms of at least a 1e-8th of it lose at most their own size."""
+underflow (1.2e-38); above it, any term small enough to underflow is under 1e-8 of the sum."""
 
 
 def filter_step(belief: Belief, moved: Int[ArrayLike, "*batch"], lik: TapLikelihood | LogBelief,
