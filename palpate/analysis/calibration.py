@@ -388,8 +388,8 @@ def fixed_pose(values: dict, *, repeats: int = 20, max_taps: int = 50, seed: int
     angles = np.repeat(np.arange(classes.n_angles), repeats)  # [episode]
     keys = jax.random.split(jax.random.PRNGKey(seed), (len(angles), max_taps))
     draw = jax.vmap(jax.vmap(observe, (0, None, None)), (0, 0, None))
-    log_liks = draw(keys, jnp.asarray(angles * classes.angle_step_deg, jnp.float32), offset)
-    decision = decide(classes.log_prior(), log_liks, np.asarray(thresholds), classes=classes)
+    liks = draw(keys, jnp.asarray(angles * classes.angle_step_deg, jnp.float32), offset)
+    decision = decide(classes.log_prior(), liks, np.asarray(thresholds), classes=classes)
     chosen, decided = np.asarray(decision.angle_class), np.asarray(decision.decided)
     error, _ = classes.class_errors(chosen, 0, angles, 0)  # [threshold, episode]
     changed = np.vstack([np.zeros_like(chosen[:1], bool), chosen[1:] != chosen[:-1]])

@@ -16,6 +16,7 @@ strategies may, rarely, tip a later decision (docs/performance.md).
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -154,7 +155,7 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
 
     def tap_all(lanes):
         def take(safe):
-            tapped = jax.vmap(tap, (0, None))(lanes, safe)
+            tapped = jax.vmap(partial(tap, safe=safe))(lanes)
             return tapped, tapped.state.evidence.underflow
 
         on = tapping(lanes)

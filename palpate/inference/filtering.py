@@ -273,10 +273,8 @@ def filter_step(belief: Belief, moved: Int[ArrayLike, "*batch"], lik: TapLikelih
     scaled = jnp.exp(log_angles - peak)
     total = scaled.sum(-1, keepdims=True)
     angles = scaled / total
-    underflow = jnp.zeros(angles.shape[:-1], bool)
-    if not safe:
-        held = jnp.isfinite(belief.log_angles) & jnp.isfinite(lik.log_scales)
-        underflow = ((z < _TINY) & held).any(-1)
+    held = jnp.isfinite(belief.log_angles) & jnp.isfinite(lik.log_scales)
+    underflow = jnp.zeros(angles.shape[:-1], bool) if safe else ((z < _TINY) & held).any(-1)
     position_probs = jnp.einsum("...ka,...a->...k", positions, angles)
     return (Belief(log_angles - peak - jnp.log(total), positions), position_probs, angles,
             underflow)  # fmt: skip

@@ -154,20 +154,20 @@ def test_a_filter_step_is_bayes_rule_over_the_start_classes(seed, moved, scale, 
 
 
 def test_a_tap_whose_products_underflow_is_flagged_and_exact_in_safe_arithmetic():
-    """The belief holds angle 0 at its first position by 80 nats, the tap rules that position
-    out by 200: every product of the angle is below 1e-30 (float32's smallest is 1.2e-38, 87
-    nats), so the fast arithmetic flags the tap, the safe one keeps the angle's log-probability
-    to float64's, and `decide` retakes the tap safe."""
+    """The belief holds angle 0 at its first position alone, the tap rules that position out by
+    200 nats (float32's ratios hold 87): the fast arithmetic loses the angle and flags the tap,
+    the safe one keeps the angle's log-probability to float64's, and `decide` retakes the tap
+    safe."""
     rng = np.random.default_rng(12)
     k = SMALL.n_positions
     prior = rng.normal(size=SMALL.n_classes)
-    prior[:k] = [0.0, *[-80.0] * (k - 1)]
+    prior[:k] = [0.0, *[-np.inf] * (k - 1)]
     prior = (prior - logsumexp(prior)).astype(np.float32)
     log_lik = rng.normal(size=SMALL.n_classes).astype(np.float32)
     log_lik[:k] = [-200.0, *[0.0] * (k - 1)]
     expected = brute_force_tap(prior, log_lik, 0, SMALL)
-    *_, underflow = filter_step(factor(prior, SMALL), 0, log_lik, SMALL)
-    assert bool(underflow)
+    fast, *_, underflow = filter_step(factor(prior, SMALL), 0, log_lik, SMALL)
+    assert bool(underflow) and fast.log_angles[0] == -np.inf
     safe, *_, flagged = filter_step(factor(prior, SMALL), 0, log_lik, SMALL, safe=True)
     assert not bool(flagged)
     log_angles = logsumexp(expected.reshape(SMALL.n_angles, -1), axis=1)
