@@ -21,6 +21,7 @@ import numpyro.distributions as dist
 from jax.scipy.special import logsumexp
 from numpyro.contrib.funsor import markov
 
+from palpate.inference.filtering import argmax
 from palpate.registry import Registry
 from palpate.types import Array, Float, Int
 
@@ -73,7 +74,7 @@ class PaperConfidence(NamedTuple):
         tau = state.count + 1.0
         xi = (tau - 1) / tau * jnp.exp(log_predict) + jnp.exp(log_posterior) / tau
         h = xi / xi.sum()
-        alpha = (tau - 1) / tau * state.alpha + h[jnp.argmax(log_predict)] / tau
+        alpha = (tau - 1) / tau * state.alpha + h[argmax(log_predict)] / tau
         return ConfidenceState(alpha, state.count + 1)
 
 
@@ -106,7 +107,7 @@ class DbnConfidence(NamedTuple):
     def angle_given_reliable(self, log_predict: Angles) -> Angles:
         """``log P(true angle | reliable)`` ``[..., L]``: ``hit`` on ``v*``, the rest uniform."""
         n = log_predict.shape[-1]
-        top = jax.nn.one_hot(jnp.argmax(log_predict, -1), n)
+        top = jax.nn.one_hot(argmax(log_predict), n)
         return jnp.log(self.hit * top + (1 - self.hit) / n)
 
     def evidence(self, log_predict: Angles, log_prior: Angles, log_posterior: Angles

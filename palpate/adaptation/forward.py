@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import logsumexp
 
+from palpate.inference.filtering import argmax
 from palpate.models.classes import ClassSpace
 from palpate.registry import Registry
 from palpate.types import Array, ArrayLike, Float, Int
@@ -111,7 +112,7 @@ class PigForward(NamedTuple):
         return jax.nn.one_hot(self.delta(state), state.log_weights.shape[-1])
 
     def delta(self, state: ForwardState):
-        return jnp.argmax(state.log_weights)
+        return argmax(state.log_weights)
 
 
 class BayesForward(NamedTuple):
@@ -139,7 +140,7 @@ class BayesForward(NamedTuple):
         return jax.nn.softmax(state.log_weights)
 
     def delta(self, state: ForwardState):
-        return jnp.argmax(state.log_weights)
+        return argmax(state.log_weights)
 
 
 FORWARD_MODELS = Registry("forward model", {"paper": PigForward, "bayes": BayesForward})

@@ -32,7 +32,7 @@ from palpate.adaptation.forward import (
 )
 from palpate.inference import evidence
 from palpate.inference.evidence import EvidenceState
-from palpate.inference.filtering import log_angle_marginal
+from palpate.inference.filtering import argmax, log_angle_marginal
 from palpate.models.classes import ClassPrior, ClassSpace
 from palpate.registry import Registry
 from palpate.types import Array, Float, Int, Scalar
@@ -225,7 +225,7 @@ class Weighted(NamedTuple):
         record = Adaptation(
             jnp.where(ready, delta, jnp.nan).astype(jnp.float32),
             jnp.where(ready, alpha, jnp.nan).astype(jnp.float32),
-            jnp.where(ready, jnp.argmax(predicted), -1).astype(jnp.int32),
+            jnp.where(ready, argmax(predicted), -1).astype(jnp.int32),
         )
         return decision, next_state, record
 

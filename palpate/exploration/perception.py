@@ -17,6 +17,7 @@ import jax.numpy as jnp
 from palpate.adaptation.strategies import Adaptation, Strategy
 from palpate.inference import evidence
 from palpate.inference.evidence import EvidenceState
+from palpate.inference.filtering import argmax
 from palpate.models.classes import ClassSpace
 from palpate.types import XY, Array, Int, Scalar
 
@@ -98,7 +99,7 @@ def active_perception(strategy: Strategy, classes: ClassSpace, *, u_fix: int) ->
     def conclude(strategy_state, state):
         decision, strategy_state, adaptation = strategy.conclude(strategy_state, state.evidence,
                                                                  classes)  # fmt: skip
-        return strategy_state, Conclusion(jnp.argmax(decision.angle),
-                                          jnp.argmax(decision.position), adaptation)  # fmt: skip
+        return strategy_state, Conclusion(argmax(decision.angle), argmax(decision.position),
+                                          adaptation)  # fmt: skip
 
     return Perception(init, prior, tap, conclude)

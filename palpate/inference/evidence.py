@@ -21,6 +21,7 @@ from palpate.cores import usable_cores
 from palpate.inference.filtering import (
     Belief,
     TapLikelihood,
+    argmax,
     factor,
     filter_step,
     fold_belief,
@@ -99,7 +100,7 @@ def step(state: EvidenceState, move: IntScalar,
     belief, position_probs, angle_probs, underflow = filter_step(state.belief, moved, lik,
                                                                  classes, safe)  # fmt: skip
     return EvidenceState(belief, moved, state.taps + 1, angle_probs.max() > threshold,
-                         jnp.argmax(angle_probs), jnp.argmax(position_probs) + moved,
+                         argmax(angle_probs), argmax(position_probs) + moved,
                          underflow)  # fmt: skip
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "TapLikelihood",
     "angle_major",
     "angle_marginal",
+    "argmax",
     "filter_step",
     "factor",
     "fold_belief",
@@ -63,6 +64,16 @@ def update(log_belief: LogBelief, log_lik: LogBelief) -> tuple[LogBelief, Float[
     peak = jnp.max(joint, axis=-1, keepdims=True)
     log_evidence = peak + jnp.log(jnp.exp(joint - peak).sum(-1, keepdims=True))
     return joint - log_evidence, log_evidence[..., 0]
+
+
+def argmax(x: ArrayLike, axis: int = -1) -> Int[Array, "*batch"]:
+    """`jnp.argmax` (the first maximum, or the first NaN where there is one) as two reductions
+    XLA's CPU vectorises, a maximum and a minimum of indices: its own argmax, a reduction of
+    (value, index) pairs, runs element by element, 5 times slower over a tap's 72 angles."""
+    x = jnp.asarray(x)
+    top = jnp.max(x, axis, keepdims=True)
+    index = jax.lax.broadcasted_iota(jnp.int32, x.shape, axis % x.ndim)
+    return jnp.min(jnp.where((x == top) | jnp.isnan(x), index, x.shape[axis]), axis)
 
 
 def _grid(log_belief, classes: ClassSpace):
@@ -98,7 +109,7 @@ def map_estimate(log_belief: LogBelief, classes: ClassSpace = ClassSpace()
                  ) -> tuple[Int[Array, "*batch"], Int[Array, "*batch"]]:  # fmt: skip
     """MAP angle and position classes of the marginals (Eq. 8-9): two int arrays ``[...]``."""
     position, angle = marginals(log_belief, classes)
-    return jnp.argmax(angle, axis=-1), jnp.argmax(position, axis=-1)
+    return argmax(angle), argmax(position)
 
 
 def _transposed(log_belief, rows: int, columns: int):

@@ -3,9 +3,10 @@ from typing import NamedTuple
 import jax
 import numpy as np
 import pytest
+import scipy.stats
 
 from palpate.exploration import DatasetEnvironment, SimulatedEnvironment
-from palpate.exploration.environments import SCALED_SPAN
+from palpate.exploration.environments import SCALED_SPAN, _NearestTap
 from palpate.inference import TapLikelihood
 from palpate.models import ClassSpace, HistogramLikelihood
 
@@ -36,6 +37,18 @@ def test_dataset_taps_come_from_the_steps_nearest_the_pose(environment, offset_m
         assert orientation == 16
         steps.add(step)
     assert steps == {nearest - 1, nearest, nearest + 1}
+
+
+@pytest.mark.parametrize("n_nearest", [2, 3, 5])
+def test_dataset_taps_are_drawn_uniformly_among_the_nearest(n_nearest):
+    """Chi-square against the uniform over the window, 6,000 keys (a draw that favoured one
+    step by 10 % would give p ~ 3e-7)."""
+    index = _NearestTap(SPACE, n_nearest).index
+    keys = jax.random.split(jax.random.PRNGKey(7), 6000)
+    _, steps = jax.vmap(index, (0, None, None))(keys, 81.0, 0.3)
+    counts = np.bincount(np.asarray(steps) - np.min(steps), minlength=n_nearest)
+    assert len(counts) == n_nearest
+    assert scipy.stats.chisquare(counts).pvalue > 1e-3
 
 
 def test_dataset_environment_takes_any_window_of_nearest_steps(default_pair):

@@ -8,6 +8,7 @@ from scipy.special import logsumexp
 from palpate.inference import (
     angle_major,
     angle_marginal,
+    argmax,
     decide,
     factor,
     filter_step,
@@ -30,6 +31,21 @@ def test_update_is_bayes_rule_normalised_by_the_evidence():
     np.testing.assert_allclose(np.exp(posterior), expected / expected.sum(-1, keepdims=True),
                                rtol=1e-5, atol=1e-9)  # fmt: skip
     np.testing.assert_allclose(log_evidence, np.log(expected.sum(-1)), rtol=1e-5)
+
+
+# values drawn from a few, so ties and several NaN or infinities in a row are common
+_SOME = st.sampled_from([0.0, 1.0, -1.0, 2.5, np.inf, -np.inf, np.nan])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.lists(_SOME, min_size=5, max_size=5), min_size=1, max_size=4),
+       st.sampled_from([0, 1, -1]))  # fmt: skip
+def test_argmax_is_numpys_first_maximum_or_first_nan(rows, axis):
+    """NumPy's argmax: the first maximum, the first NaN where any (JAX's argmax agrees)."""
+    x = np.array(rows, np.float32)
+    np.testing.assert_array_equal(argmax(x, axis), np.argmax(x, axis))
+    integers = np.nan_to_num(x, nan=3.0, posinf=4.0, neginf=-4.0).astype(np.int32)
+    np.testing.assert_array_equal(argmax(integers, axis), np.argmax(integers, axis))
 
 
 def test_marginals_and_map():
