@@ -26,6 +26,7 @@ import jax
 import numpy as np
 from scipy.special import logsumexp
 
+from palpate.cores import cpu_ticks, stolen_since
 from palpate.inference import decide, tap_likelihood, update
 from palpate.io import datasets
 from palpate.models import ClassSpace, HistogramLikelihood
@@ -128,6 +129,7 @@ def main() -> None:
     parser.add_argument("--taps", type=int, default=10)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
+    ticks = cpu_ticks()  # the share the hypervisor takes moves every figure below
     log_liks = rng.normal(scale=0.05, size=(args.batch, args.taps, CLASSES.n_classes))
     log_liks = log_liks.astype(np.float32)
     moves = rng.integers(-2, 3, size=(args.batch, args.taps))
@@ -164,6 +166,9 @@ def main() -> None:
     numpy_latency_s = timed(lambda: numpy_tap(log_probs, low, width, tap.astype(float)), 50)
 
     print(f"device: {jax.devices()[0].device_kind}")
+    stolen = stolen_since(ticks)
+    print(f"CPU stolen by the hypervisor meanwhile: "
+          f"{'unknown' if stolen is None else f'{stolen:.0%}'}")  # fmt: skip
     print(f"{'measure':<52}{'palpate':>12}{'NumPy':>12}{'ratio':>8}{'dynamax':>12}{'ratio':>8}")
     for name, ours, theirs in (("log", palpate_s, numpy_s), ("scaled", scaled_s, numpy_scaled_s)):
         print(

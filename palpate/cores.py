@@ -1,11 +1,12 @@
 """The CPU cores this process may use: each of palpate's calls that share work over threads (an
-experiment's runs, `decide`'s episodes, a sweep's workers) takes one thread a core."""
+experiment's runs, `decide`'s episodes, a sweep's workers) takes one thread a core; and how much
+of them a virtual machine's hypervisor gave to others meanwhile, which every timing shows."""
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["a_cpu_device_a_core", "usable_cores"]
+__all__ = ["a_cpu_device_a_core", "cpu_ticks", "stolen_since", "usable_cores"]
 
 
 def usable_cores() -> int:
@@ -25,3 +26,27 @@ def a_cpu_device_a_core() -> bool:
     except RuntimeError:  # the backends have started
         return False
     return True
+
+
+def cpu_ticks(stat: str = "/proc/stat") -> tuple[int, int] | None:
+    """``(stolen, all)``: the machine's CPU clock ticks since boot, those the hypervisor of a
+    virtual machine gave to other guests and all of them, from Linux's ``/proc/stat``; None
+    where there is none."""
+    try:
+        with open(stat) as file:
+            fields = file.readline().split()
+    except OSError:
+        return None
+    if fields[:1] != ["cpu"] or len(fields) < 9:
+        return None
+    # user nice system idle iowait irq softirq steal; the guests' ticks are within user and nice
+    ticks = [int(field) for field in fields[1:9]]
+    return ticks[7], sum(ticks)
+
+
+def stolen_since(start: tuple[int, int] | None, stat: str = "/proc/stat") -> float | None:
+    """The share of the CPUs' ticks stolen since ``start`` (`cpu_ticks`); None where unknown."""
+    now = cpu_ticks(stat)
+    if start is None or now is None or now[1] <= start[1]:
+        return None
+    return (now[0] - start[0]) / (now[1] - start[1])
