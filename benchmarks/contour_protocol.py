@@ -18,7 +18,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from palpate.cores import cpu_ticks, stolen_since
+from palpate.cores import cpu_ticks, stolen_note
 from palpate.exploration import PAPER_THRESHOLDS, DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
 from palpate.io import datasets
@@ -112,9 +112,7 @@ def main() -> None:
     numpy_s = (time.perf_counter() - start) * PROTOCOL_RUNS / args.numpy_runs
 
     print(f"device: {jax.devices()[0].device_kind}")
-    stolen = stolen_since(ticks)
-    print(f"CPU stolen by the hypervisor meanwhile: "
-          f"{'unknown' if stolen is None else f'{stolen:.0%}'}")  # fmt: skip
+    print(stolen_note(ticks))
     print(f"paper's protocol: {PROTOCOL_RUNS} runs x {len(thresholds)} thresholds x 72 "
           f"decisions; palpate timed on {args.runs[0]} and {args.runs[1]} runs and extrapolated "
           f"on the line through them (compilation once), NumPy on {args.numpy_runs} runs, "

@@ -5,7 +5,7 @@ dynamax's `hmm_filter`.
   between taps, a threshold no episode reaches), in class-updates per second, beside NumPy: from
   log-likelihoods, and from the same likelihoods scaled angle by angle
   (`palpate.inference.TapLikelihood`, as a table of recorded taps gives them: no exponential a
-  class and tap), NumPy then filtering the same factored belief;
+  class and tap), NumPy filtering the same factored belief (checked to agree with palpate);
 - throughput without moves (the sensor stays put), beside dynamax's `hmm_filter` with the
   identity as its dense transition matrix: dynamax has no shift of the classes, and a dense
   matrix per move (1296 x 1296 for every lane and tap) does not fit in memory at this batch;
@@ -26,7 +26,7 @@ import jax
 import numpy as np
 from scipy.special import logsumexp
 
-from palpate.cores import cpu_ticks, stolen_since
+from palpate.cores import cpu_ticks, stolen_note
 from palpate.inference import decide, tap_likelihood, update
 from palpate.io import datasets
 from palpate.models import ClassSpace, HistogramLikelihood
@@ -42,33 +42,25 @@ def numpy_fold(belief, moved):
     return np.einsum("bap,bpc->bac", belief, now[:, :, None] == np.arange(k))
 
 
-def numpy_decide(log_prior, log_liks, threshold, moves):
-    """Tap by tap over the whole batch, vectorised, as `palpate.inference` does it: the belief
-    over the start classes, each tap's likelihood gathered where each class has moved to (past
-    an end: the end's), Bayes update in probabilities, threshold on the angle marginal; the
-    posterior folded onto the classes where the sensors are at the end."""
-    batch, n_taps, _ = log_liks.shape
-    a, k = CLASSES.n_angles, CLASSES.n_positions
-    belief = np.broadcast_to(np.exp(log_prior).reshape(a, k), (batch, a, k)).copy()
-    moved = np.zeros(batch, int)
-    done = np.zeros(batch, bool)
-    for t in range(n_taps):
-        moved = np.where(done, moved, moved + moves[:, t])
-        seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, None, :]
-        posterior = belief * np.exp(np.take_along_axis(log_liks[:, t].reshape(batch, a, k),
-                                                       seen, -1))  # fmt: skip
-        posterior /= posterior.sum((1, 2), keepdims=True)
-        belief = np.where(done[:, None, None], belief, posterior)
-        done |= belief.sum(-1).max(-1) > threshold
-    with np.errstate(divide="ignore"):
-        return np.log(numpy_fold(belief, moved).reshape(batch, -1))
+def numpy_scale(log_lik):
+    """A tap's log-likelihoods ``[batch, n_classes]`` scaled angle by angle, as
+    `palpate.inference.tap_likelihood` scales them: ``(ratios [batch, n_classes], log_scales
+    [batch, n_angles])``."""
+    grid = log_lik.reshape(len(log_lik), CLASSES.n_angles, CLASSES.n_positions)
+    scale = grid.max(-1)
+    return np.exp(grid - scale[..., None]).reshape(log_lik.shape), scale
 
 
-def numpy_decide_scaled(log_prior, ratios, log_scales, threshold, moves):
-    """`numpy_decide` on scaled likelihoods (``ratios [batch, n_taps, n_classes]``,
-    ``log_scales [batch, n_taps, n_angles]``), the belief factored as `palpate.inference` keeps
-    it: the angles' log-probabilities, and each angle's positions as probabilities."""
-    batch, n_taps, _ = ratios.shape
+def numpy_decide(log_prior, liks, threshold, moves):
+    """Tap by tap over the whole batch, vectorised, as `palpate.inference.decide` does it: the
+    belief over the start classes, factored as palpate keeps it (the angles' log-probabilities,
+    and each angle's positions as probabilities); each tap's likelihood gathered where each class
+    has moved to (past an end: the end's); the threshold on the angle marginal; the posterior
+    folded onto the classes where the sensors are at the end. ``liks``: log-likelihoods
+    ``[batch, n_taps, n_classes]``, scaled tap by tap (`numpy_scale`), or already scaled,
+    ``(ratios [batch, n_taps, n_classes], log_scales [batch, n_taps, n_angles])``."""
+    scaled = isinstance(liks, tuple)
+    batch, n_taps, _ = (liks[0] if scaled else liks).shape
     a, k = CLASSES.n_angles, CLASSES.n_positions
     grid = np.exp(log_prior).reshape(a, k)
     log_angles = np.broadcast_to(np.log(grid.sum(-1)), (batch, a)).copy()
@@ -76,11 +68,12 @@ def numpy_decide_scaled(log_prior, ratios, log_scales, threshold, moves):
     moved = np.zeros(batch, int)
     done = np.zeros(batch, bool)
     for t in range(n_taps):
+        ratios, log_scales = (liks[0][:, t], liks[1][:, t]) if scaled else numpy_scale(liks[:, t])
         moved = np.where(done, moved, moved + moves[:, t])
         seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, None, :]
-        joint = positions * np.take_along_axis(ratios[:, t].reshape(batch, a, k), seen, -1)
+        joint = positions * np.take_along_axis(ratios.reshape(batch, a, k), seen, -1)
         z = joint.sum(-1)
-        angles = log_angles + log_scales[:, t] + np.log(z)
+        angles = log_angles + log_scales + np.log(z)
         angles -= logsumexp(angles, axis=-1, keepdims=True)
         positions = np.where(done[:, None, None], positions, joint / z[..., None])
         log_angles = np.where(done[:, None], log_angles, angles)
@@ -140,14 +133,18 @@ def main() -> None:
     device_liks, device_moves = jax.numpy.asarray(log_liks), jax.numpy.asarray(moves)
     palpate_s = timed(lambda: decide(prior, device_liks, 1.0, moves=device_moves).log_posterior, 3)
     subset = max(args.batch // 10, 1)
-    numpy_s = timed(lambda: numpy_decide(np.asarray(prior), log_liks[:subset], 1.0,
-                                         moves[:subset]), 1) * args.batch / subset  # fmt: skip
     scaled = tap_likelihood(device_liks)
     scaled_s = timed(lambda: decide(prior, scaled, 1.0, moves=device_moves).log_posterior, 3)
-    ratios, log_scales = (np.asarray(x[:subset]) for x in scaled)
-    numpy_scaled_s = timed(lambda: numpy_decide_scaled(np.asarray(prior), ratios, log_scales,
-                                                       1.0, moves[:subset]),
-                           1) * args.batch / subset  # fmt: skip
+    numpy_s, numpy_scaled_s = (
+        timed(lambda liks=liks: numpy_decide(np.asarray(prior), liks, 1.0, moves[:subset]), 1)
+        * (args.batch / subset)
+        for liks in (log_liks[:subset], tuple(np.asarray(x[:subset]) for x in scaled))
+    )
+    few = slice(0, 50)  # the baselines compute what palpate does, or their times mean nothing
+    ours = np.exp(decide(prior, device_liks[few], 1.0, moves=device_moves[few]).log_posterior)
+    for liks in (log_liks[few], tuple(np.asarray(x[few]) for x in scaled)):
+        theirs = np.exp(numpy_decide(np.asarray(prior), liks, 1.0, moves[few]))
+        np.testing.assert_allclose(theirs, ours, atol=1e-5)
     put_s = timed(lambda: decide(prior, device_liks, 1.0).log_posterior, 3)
     dynamax = dynamax_filter(jax.numpy.asarray(log_liks[:subset]))
     dynamax_s = None if dynamax is None else timed(dynamax, 1) * args.batch / subset
@@ -166,9 +163,7 @@ def main() -> None:
     numpy_latency_s = timed(lambda: numpy_tap(log_probs, low, width, tap.astype(float)), 50)
 
     print(f"device: {jax.devices()[0].device_kind}")
-    stolen = stolen_since(ticks)
-    print(f"CPU stolen by the hypervisor meanwhile: "
-          f"{'unknown' if stolen is None else f'{stolen:.0%}'}")  # fmt: skip
+    print(stolen_note(ticks))
     print(f"{'measure':<52}{'palpate':>12}{'NumPy':>12}{'ratio':>8}{'dynamax':>12}{'ratio':>8}")
     for name, ours, theirs in (("log", palpate_s, numpy_s), ("scaled", scaled_s, numpy_scaled_s)):
         print(

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["a_cpu_device_a_core", "cpu_ticks", "stolen_since", "usable_cores"]
+__all__ = ["a_cpu_device_a_core", "cpu_ticks", "stolen_note", "stolen_since", "usable_cores"]
 
 
 def usable_cores() -> int:
@@ -50,3 +50,11 @@ def stolen_since(start: tuple[int, int] | None, stat: str = "/proc/stat") -> flo
     if start is None or now is None or now[1] <= start[1]:
         return None
     return (now[0] - start[0]) / (now[1] - start[1])
+
+
+def stolen_note(start: tuple[int, int] | None, stat: str = "/proc/stat") -> str:
+    """`stolen_since` as a benchmark prints it beside its figures."""
+    share = stolen_since(start, stat)
+    return (
+        f"CPU stolen by the hypervisor meanwhile: {'unknown' if share is None else f'{share:.0%}'}"
+    )

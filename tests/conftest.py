@@ -11,8 +11,9 @@ from palpate.cli import main
 settings.register_profile("palpate", deadline=None)
 settings.load_profile("palpate")
 
-# session fixtures too costly to build on every xdist worker: their tests share one worker
-SHARED = ("comparison",)
+# fixtures too costly to build on every xdist worker (a module's are built once a worker): their
+# tests share one worker
+SHARED = ("comparison", "swept", "results")
 
 
 def pytest_collection_modifyitems(items):
@@ -26,12 +27,16 @@ def pytest_collection_modifyitems(items):
 def _compiled_once(tmp_path_factory):
     """One persistent JAX compilation cache for the session, its xdist workers and the processes
     they start (sweeps' workers, killed sessions): a program compiled by one test is served to
-    the next that builds it again (experiments jit afresh at every call), not compiled twice."""
+    the next that builds it again (experiments jit afresh at every call), not compiled twice.
+    Every program, as the ``palpate`` command caches them (`palpate.cli._configure_jax`), not
+    only those over JAX's default second."""
     root = tmp_path_factory.getbasetemp()
     cache = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "jax-cache"
     cache.mkdir(exist_ok=True)
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
-    jax.config.update("jax_compilation_cache_dir", str(cache))
+    for name, value in (("jax_compilation_cache_dir", str(cache)),
+                        ("jax_persistent_cache_min_compile_time_secs", 0.0)):  # fmt: skip
+        os.environ[name.upper()] = str(value)
+        jax.config.update(name, value)
     jax.devices()  # the backends start here, one CPU device, whatever a test's `main` asks for
 
 

@@ -1,6 +1,7 @@
 """The cores this process may use (`palpate.cores`)."""
 
 import os
+import re
 import subprocess
 import sys
 
@@ -9,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from palpate.cores import a_cpu_device_a_core, cpu_ticks, stolen_since, usable_cores
+from palpate.cores import a_cpu_device_a_core, cpu_ticks, stolen_note, stolen_since, usable_cores
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity on this OS")
@@ -41,10 +42,13 @@ def test_stolen_ticks_are_the_eighth_of_procs_first_line(tmp_path_factory, befor
     assert start == (before[7], sum(before[:8]))
     stat.write_text("cpu " + " ".join(str(b + a) for b, a in zip(before, added, strict=True)))
     share = stolen_since(start, str(stat))
+    note = stolen_note(start, str(stat))
     if sum(added[:8]) == 0:
-        assert share is None
+        assert share is None and note.endswith(": unknown")
     else:
         assert share == pytest.approx(added[7] / sum(added[:8]))
+        said = re.fullmatch(r"CPU stolen by the hypervisor meanwhile: (\d+)%", note)
+        assert said and abs(int(said[1]) - 100 * share) <= 0.5 + 1e-9
 
 
 def test_no_ticks_without_procs_stat(tmp_path):
@@ -52,3 +56,4 @@ def test_no_ticks_without_procs_stat(tmp_path):
     (tmp_path / "other").write_text("intr 1 2 3\n")
     assert cpu_ticks(str(tmp_path / "other")) is None
     assert stolen_since(None) is None
+    assert stolen_note(None) == "CPU stolen by the hypervisor meanwhile: unknown"

@@ -205,7 +205,7 @@ class Weighted(NamedTuple):
 
     def conclude(self, state: WeightedState, e: EvidenceState, classes: ClassSpace):
         ready = state.decisions >= 2
-        predicted, perceived = state.log_predict, evidence.posterior_log_angles(e, classes)
+        predicted, perceived = state.log_predict, evidence.posterior_log_angles(e)
         assessed = self.confidence.assess(state.confidence, predicted, state.log_prior, perceived)
         alpha = jnp.where(ready, state.confidence.alpha, 0.0)
         decision = Marginals(*evidence.posterior_marginals(e, classes))

@@ -131,7 +131,7 @@ def posterior_marginals(
     return start_positions @ (now[:, None] == jnp.arange(k)), angles
 
 
-def posterior_log_angles(state: EvidenceState, classes: ClassSpace) -> Float[Array, " n_angles"]:
+def posterior_log_angles(state: EvidenceState) -> Float[Array, " n_angles"]:
     """The angle marginal of `posterior` as log-probabilities ``[n_angles]``, kept in log space
     (no angle's underflows): a move leaves the angles be, so no fold is needed."""
     return state.belief.log_angles

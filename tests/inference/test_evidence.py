@@ -112,8 +112,8 @@ def test_the_posteriors_marginals_need_no_fold(seed, n_taps):
     position, angle = evidence.posterior_marginals(state, SMALL)
     np.testing.assert_allclose(position, grid.sum(0), atol=1e-5)
     np.testing.assert_allclose(angle, grid.sum(1), atol=1e-5)
-    np.testing.assert_allclose(evidence.posterior_log_angles(state, SMALL), np.log(grid.sum(1)),
-                               rtol=1e-4, atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(evidence.posterior_log_angles(state), np.log(grid.sum(1)), rtol=1e-4,
+                               atol=1e-5)  # fmt: skip
 
 
 @pytest.mark.parametrize(
