@@ -135,16 +135,16 @@ def main() -> None:
     subset = max(args.batch // 10, 1)
     scaled = tap_likelihood(device_liks)
     scaled_s = timed(lambda: decide(prior, scaled, 1.0, moves=device_moves).log_posterior, 3)
-    numpy_s, numpy_scaled_s = (
-        timed(lambda liks=liks: numpy_decide(np.asarray(prior), liks, 1.0, moves[:subset]), 1)
-        * (args.batch / subset)
-        for liks in (log_liks[:subset], tuple(np.asarray(x[:subset]) for x in scaled))
-    )
     few = slice(0, 50)  # the baselines compute what palpate does, or their times mean nothing
     ours = np.exp(decide(prior, device_liks[few], 1.0, moves=device_moves[few]).log_posterior)
     for liks in (log_liks[few], tuple(np.asarray(x[few]) for x in scaled)):
         theirs = np.exp(numpy_decide(np.asarray(prior), liks, 1.0, moves[few]))
         np.testing.assert_allclose(theirs, ours, atol=1e-5)
+    numpy_s, numpy_scaled_s = (
+        timed(lambda liks=liks: numpy_decide(np.asarray(prior), liks, 1.0, moves[:subset]), 1)
+        * (args.batch / subset)
+        for liks in (log_liks[:subset], tuple(np.asarray(x[:subset]) for x in scaled))
+    )
     put_s = timed(lambda: decide(prior, device_liks, 1.0).log_posterior, 3)
     dynamax = dynamax_filter(jax.numpy.asarray(log_liks[:subset]))
     dynamax_s = None if dynamax is None else timed(dynamax, 1) * args.batch / subset
