@@ -560,6 +560,8 @@ def compare_strategies(results: xr.Dataset, value: str, *, strategies=None, key=
     az = import_arviz()
     with warnings.catch_warnings():  # ArviZ warns of Pareto k (`pointwise` has them), and
         warnings.simplefilter("ignore", UserWarning)  # az.compare of its own scale choice
+        # and ArviZ 0.23's az.compare sorts in place, which pandas 3.1 deprecates
+        warnings.filterwarnings("ignore", "The inplace keyword", DeprecationWarning)
         pointwise = {name: az.loo(f, pointwise=True) for name, f in fits.items()}
         loo = az.compare(pointwise, ic="loo")
     chosen = str(loo.index[0])

@@ -34,7 +34,9 @@ def test_the_error_distribution_is_normalised_and_has_its_mean():
                               log_mean=np.log(6.0), high=HIGH)  # fmt: skip
         log_prob = jax.jit(d.log_prob)  # quad calls it thousands of times
         density = lambda y, f=log_prob: float(jnp.exp(f(jnp.float32(y))))  # noqa: E731
-        mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0, 170.0], limit=400)[0]
+        # float32's roundoff bounds what quad can reach: ask 1e-6, not its default 1.5e-8
+        mass = integrate.quad(density, 0, HIGH, points=[6.0, 30.0, 170.0], limit=400,
+                              epsabs=1e-6, epsrel=1e-6)[0]  # fmt: skip
         assert mass + float(jnp.exp(d.log_prob(0.0))) == pytest.approx(1.0, abs=1e-3)
         draws = jax.jit(d.sample, static_argnums=1)(jax.random.PRNGKey(0), (1_000_000,))
         assert float(draws.mean()) == pytest.approx(float(d.mean), rel=0.01)
