@@ -4,7 +4,8 @@ datasets; beside it, active perception alone in palpate and in a vectorised NumP
 implementation of the same procedure (the runs of a threshold in lockstep, the filter over the
 classes where each decision began), both timed on a subset and extrapolated to the protocol.
 
-    python benchmarks/contour_protocol.py [--runs SMALL LARGE] [--numpy-runs N]
+    python benchmarks/contour_protocol.py [--runs SMALL LARGE] [--numpy-runs N] [--lanes N]
+        [--runs-per-call N]
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from palpate.cores import cpu_ticks, stolen_note
 from palpate.exploration import PAPER_THRESHOLDS, DatasetEnvironment, run_experiment
 from palpate.exploration.contour import START_SPREAD_MM
+from palpate.exploration.experiment import call_plan
 from palpate.io import datasets
 from palpate.io.results import stream_results
 from palpate.models import ClassSpace, HistogramLikelihood
@@ -78,7 +80,12 @@ def main() -> None:
                         metavar=("SMALL", "LARGE"),
                         help="the two numbers of runs palpate is timed on")  # fmt: skip
     parser.add_argument("--numpy-runs", type=int, default=20, help="runs timed in NumPy")
+    parser.add_argument("--lanes", type=int, default=None,
+                        help="palpate's lanes a call (default: the device's)")  # fmt: skip
+    parser.add_argument("--runs-per-call", type=int, default=None,
+                        help="palpate's jobs a call at most (default: the device's)")  # fmt: skip
     args = parser.parse_args()
+    plan = call_plan(jax.default_backend(), args.lanes, args.runs_per_call)
     train, test = (datasets.default(split) for split in datasets.SPLITS)
     likelihood = HistogramLikelihood()
     params = likelihood.fit(train)
@@ -93,6 +100,7 @@ def main() -> None:
             start = time.perf_counter()
             results = run_experiment(likelihood, params, environment, strategies=strategies,
                                      thresholds=thresholds, n_runs=n_runs, progress=False,
+                                     n_lanes=plan.n_lanes, runs_per_call=plan.runs_per_call,
                                      store=stream_results(Path(out) / "results.nc"))  # fmt: skip
             return time.perf_counter() - start, float(results.taps.mean())
 
@@ -117,6 +125,8 @@ def main() -> None:
           f"decisions; palpate timed on {args.runs[0]} and {args.runs[1]} runs and extrapolated "
           f"on the line through them (compilation once), NumPy on {args.numpy_runs} runs, "
           "scaled")  # fmt: skip
+    print(f"palpate's calls: {plan.n_lanes} lanes (a call's jobs where fewer), at most "
+          f"{plan.runs_per_call} jobs a call, {plan.workers} at once")  # fmt: skip
     for name, (small_s, large_s, protocol_s, _) in (("three strategies", three),
                                                    ("active perception", active)):  # fmt: skip
         print(f"palpate, {name + ':':<20} {protocol_s / 60:8.1f} min   (timed: {small_s:.1f} s "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import numpy as np
@@ -19,9 +20,12 @@ from palpate.models.classes import ClassSpace
 from palpate.world.objects import Circle
 
 __all__ = [
+    "ACCELERATOR_LANES",
     "PAPER_THRESHOLDS",
     "RESULT_DIMS",
     "RESULT_VARIABLES",
+    "CallPlan",
+    "call_plan",
     "in_memory",
     "run_experiment",
 ]
@@ -35,6 +39,41 @@ RESULT_VARIABLES = (
     "true_angle_deg", "position_mm", "true_position_mm", "true_offset_mm", "x_mm", "y_mm",
     "delta", "alpha", "prediction_correct", "run_key",
 )  # fmt: skip
+
+
+class CallPlan(NamedTuple):
+    """How `run_experiment` deals a strategy's jobs out (`call_plan`).
+
+    Attributes:
+        n_lanes: lanes a call (`palpate.exploration.lanes`).
+        runs_per_call: jobs a call at most.
+        workers: calls at once, a thread each.
+    """
+
+    n_lanes: int
+    runs_per_call: int
+    workers: int
+
+
+ACCELERATOR_LANES = 8192
+"""Lanes a call on a device other than the CPU (a GPU): a tap's arrays are then [8192, 1296]
+floats, enough to occupy a card's cores where the CPU's 64 would leave them idle at every tap.
+A starting point, not a measurement: no GPU was lent to this work (benchmarks/README.md says
+how to find the best on a card)."""
+
+
+def call_plan(backend: str, n_lanes: int | None = None,
+              runs_per_call: int | None = None) -> CallPlan:  # fmt: skip
+    """`run_experiment`'s plan on JAX's ``backend`` (`jax.default_backend()`), ``n_lanes`` and
+    ``runs_per_call`` kept where given: on a CPU 64 lanes (a call's beliefs stay in a core's
+    cache, docs/performance.md) and 2,000 jobs a call, a call a usable core at once; elsewhere
+    `ACCELERATOR_LANES` lanes and eight times as many jobs a call, one call at a time (a call
+    has the whole device)."""
+    if backend == "cpu":
+        lanes = 64 if n_lanes is None else n_lanes
+        return CallPlan(lanes, 2000 if runs_per_call is None else runs_per_call, usable_cores())
+    lanes = ACCELERATOR_LANES if n_lanes is None else n_lanes
+    return CallPlan(lanes, 8 * lanes if runs_per_call is None else runs_per_call, 1)
 
 
 def run_experiment(
@@ -53,8 +92,8 @@ def run_experiment(
     u_fix: int | None = None,
     start_spread_mm: float = START_SPREAD_MM,
     reposition: str = "edge",
-    n_lanes: int = 64,
-    runs_per_call: int = 2000,
+    n_lanes: int | None = None,
+    runs_per_call: int | None = None,
     store=None,
     attrs: dict | None = None,
     progress: bool = True,
@@ -62,11 +101,12 @@ def run_experiment(
     """Contour following with every strategy at every threshold, ``n_runs`` runs each.
 
     Each (threshold, run) is a job; a strategy's jobs are dealt out to calls of at most
-    ``runs_per_call`` jobs (at least one per core, run by one thread per core), each running
-    its jobs on ``n_lanes`` lanes (`palpate.exploration.lanes`: a lane whose decision is over
-    takes the next, so no lane waits for the slowest). Each strategy is compiled once. Run ``i``
-    always uses the ``i``-th key of ``split(key, n_runs)``, so neither the lanes, the calls nor
-    the threads change a draw (`palpate.exploration.lanes`).
+    ``runs_per_call`` jobs (at least one per core on a CPU, run by one thread per core), each
+    running its jobs on ``n_lanes`` lanes, or as many as it has jobs where they are fewer
+    (`palpate.exploration.lanes`: a lane whose decision is over takes the next, so no lane waits
+    for the slowest); their defaults are the device's (`call_plan`). Each strategy is compiled
+    once. Run ``i`` always uses the ``i``-th key of ``split(key, n_runs)``, so neither the lanes,
+    the calls nor the threads change a draw (`palpate.exploration.lanes`).
 
     Args:
         likelihood, params: the likelihood and its fitted parameters.
@@ -83,6 +123,8 @@ def run_experiment(
         reposition: the normal Eq. 10 moves the sensor along between taps
             (`palpate.exploration.lanes.REPOSITION`): the edge's (the paper's offline circle) or
             the perceived angle's (a rig's).
+        n_lanes, runs_per_call: lanes a call and jobs a call at most (default: `call_plan`'s
+            for JAX's default device).
         store: where the results go as each strategy's thresholds complete, ``store(template,
             blocks)`` (see `in_memory`, the default); `palpate.io.results.stream_results` writes
             them to a file instead, so that 10,000 runs (gigabytes) never sit in memory whole.
@@ -99,8 +141,9 @@ def run_experiment(
     """
     classes: ClassSpace = environment.classes
     thresholds = check_thresholds(thresholds, ndim=1)
+    plan = call_plan(jax.default_backend(), n_lanes, runs_per_call)
     counts = {"n_runs": n_runs, "n_decisions": n_decisions, "max_taps": max_taps,
-              "n_lanes": n_lanes, "runs_per_call": runs_per_call}  # fmt: skip
+              "n_lanes": plan.n_lanes, "runs_per_call": plan.runs_per_call}  # fmt: skip
     if min(counts.values()) < 1:
         raise ValueError(f"{', '.join(counts)} must be >= 1, got {list(counts.values())}")
     strategies = [strategy_named(s) if isinstance(s, str) else s for s in strategies]
@@ -115,16 +158,16 @@ def run_experiment(
     # each holds every threshold, highest first: its last runs are its shortest
     jobs = np.array([(h, i) for h in np.argsort(-thresholds, kind="stable")
                      for i in range(n_runs)])  # fmt: skip
-    workers = usable_cores()
-    n_calls = max(min(workers, len(jobs)), -(-len(jobs) // runs_per_call))
+    n_calls = max(min(plan.workers, len(jobs)), -(-len(jobs) // plan.runs_per_call))
     per_call = -(-len(jobs) // n_calls)
+    n_lanes = min(plan.n_lanes, per_call)  # a lane without a job would only idle
     template = _template(keys, strategies, thresholds, n_decisions, likelihood, contour,
                          environment, {"reposition": reposition, **(attrs or {})})  # fmt: skip
 
     def strategy_records(strategy, pool, bar):
         """A strategy's decision records, fields ``[threshold, run, decision]``: one jitted call
-        per share of the jobs, run by as many threads as cores (XLA keeps a call's lanes on one
-        core, and a call releases the GIL, so the cores share the calls)."""
+        per share of the jobs, run by the plan's threads (on a CPU as many as cores: XLA keeps a
+        call's lanes on one core, and a call releases the GIL, so the cores share the calls)."""
         runs = _compiled_runs(
             keys[:1].repeat(per_call, 0), np.zeros(per_call, np.float32), observe=observe,
             n_runs=np.int32(per_call), strategy=strategy, contour=contour, classes=classes,
@@ -150,8 +193,9 @@ def run_experiment(
     def blocks():
         """``(strategy, threshold, variables [run, decision])`` as each strategy's runs end: one
         strategy's decisions in memory at a time."""
-        with tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
-                  disable=not progress) as bar, ThreadPoolExecutor(workers) as pool:  # fmt: skip
+        bar = tqdm(total=len(strategies) * len(jobs), desc="runs", unit="run",
+                   disable=not progress)  # fmt: skip
+        with bar, ThreadPoolExecutor(plan.workers) as pool:
             for s, strategy in enumerate(strategies):
                 records = strategy_records(strategy, pool, bar)
                 for h in range(len(thresholds)):

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from palpate.adaptation import Active
-from palpate.exploration import DatasetEnvironment, follow_contour, run_experiment
+from palpate.cores import usable_cores
+from palpate.exploration import DatasetEnvironment, experiment, follow_contour, run_experiment
 from palpate.exploration.contour import follow_edges, start_position
+from palpate.exploration.experiment import ACCELERATOR_LANES, CallPlan, call_plan
 from palpate.models import ClassPrior, ClassSpace, HistogramLikelihood
 from palpate.world import Circle
 
@@ -70,13 +72,34 @@ def test_a_decision_steps_along_the_perceived_tangent():
     assert np.cos(normal) * direction[1] - np.sin(normal) * direction[0] > 0
 
 
-def test_experiment_equals_a_plain_loop_over_runs(fitted):
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_experiment_equals_a_plain_loop_over_runs(fitted, backend, monkeypatch):
+    """On the CPU with two lanes and two jobs a call (three calls, both cores), and on a GPU's
+    plan (`call_plan`: one call at a time, as many lanes as the call has jobs: a GPU's 8192
+    would idle here), the decisions are the plain loop's."""
     likelihood, params, environment = fitted
     key = jax.random.PRNGKey(11)
     thresholds = [0.3, 0.9]
+    lanes, workers = [], []
+    if backend == "gpu":
+        compiled, pool = experiment._compiled_runs, experiment.ThreadPoolExecutor
+
+        def counted_lanes(*args, **settings):
+            lanes.append(settings["n_lanes"])
+            return compiled(*args, **settings)
+
+        def counted_workers(n):
+            workers.append(n)
+            return pool(n)
+
+        monkeypatch.setattr(experiment.jax, "default_backend", lambda: "gpu")
+        monkeypatch.setattr(experiment, "_compiled_runs", counted_lanes)
+        monkeypatch.setattr(experiment, "ThreadPoolExecutor", counted_workers)
+    plan = {"n_lanes": 2, "runs_per_call": 2} if backend == "cpu" else {}
     results = run_experiment(likelihood, params, environment, thresholds=thresholds, n_runs=3,
-                             n_decisions=4, key=key, n_lanes=2, runs_per_call=2,
-                             progress=False)  # fmt: skip
+                             n_decisions=4, key=key, progress=False, **plan)  # fmt: skip
+    if backend == "gpu":  # the strategy's 6 jobs in one call on 6 lanes, one thread
+        assert (lanes, workers) == ([6], [1])
     observe = environment.observer(likelihood, params)
     # every strategy and threshold shares run i's key: the runs are paired, and say so
     np.testing.assert_array_equal(results.run_key, np.asarray(jax.random.split(key, 3)))
@@ -89,6 +112,13 @@ def test_experiment_equals_a_plain_loop_over_runs(fitted):
             np.testing.assert_array_equal(got.taps, record.taps)
             np.testing.assert_array_equal(got.angle_deg, np.asarray(record.angle_class) * 5.0)
             np.testing.assert_allclose(got.x_mm, record.x_mm, rtol=1e-6)
+
+
+def test_the_call_plan_is_the_devices_where_not_given():
+    assert call_plan("cpu") == CallPlan(64, 2000, usable_cores())
+    assert call_plan("cpu", n_lanes=8, runs_per_call=100) == CallPlan(8, 100, usable_cores())
+    assert call_plan("gpu") == CallPlan(ACCELERATOR_LANES, 8 * ACCELERATOR_LANES, 1)
+    assert call_plan("gpu", n_lanes=1000) == CallPlan(1000, 8000, 1)
 
 
 def test_experiments_alike_share_one_compiled_program(fitted, default_pair):
