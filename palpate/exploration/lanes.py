@@ -185,8 +185,10 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
         return lanes, next_job + new.sum(), records
 
     first = jnp.arange(n_lanes)
-    lanes = jax.vmap(begin)(first, jnp.zeros(n_lanes, jnp.int32),
-                            jax.vmap(lambda _: kernel.init())(first),
+    # the strategies' first states are constants: behind the barrier, XLA does not fold every
+    # lane's first decision while it compiles (seconds, at a GPU's thousands of lanes)
+    strategy = jax.lax.optimization_barrier(jax.vmap(lambda _: kernel.init())(first))
+    lanes = jax.vmap(begin)(first, jnp.zeros(n_lanes, jnp.int32), strategy,
                             starts[jnp.minimum(first, n_jobs - 1)])  # fmt: skip
     lane = jax.tree.map(lambda x: x[0], lanes)
     shapes = jax.eval_shape(lambda lane: conclude(lane)[0], lane)
