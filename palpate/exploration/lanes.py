@@ -186,7 +186,7 @@ def run_lanes(keys: PRNGKeyArray, thresholds: Float[Array, " n_jobs"], starts: X
 
     first = jnp.arange(n_lanes)
     # the strategies' first states are constants: behind the barrier, XLA does not fold every
-    # lane's first decision while it compiles (seconds, at a GPU's thousands of lanes)
+    # lane's first decision while it compiles (over a second at a GPU's 8192 lanes)
     strategy = jax.lax.optimization_barrier(jax.vmap(lambda _: kernel.init())(first))
     lanes = jax.vmap(begin)(first, jnp.zeros(n_lanes, jnp.int32), strategy,
                             starts[jnp.minimum(first, n_jobs - 1)])  # fmt: skip
