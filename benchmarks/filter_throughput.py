@@ -44,41 +44,43 @@ def numpy_fold(belief, moved):
 
 def numpy_scale(log_lik):
     """A tap's log-likelihoods ``[batch, n_classes]`` scaled angle by angle, as
-    `palpate.inference.tap_likelihood` scales them: ``(ratios [batch, n_classes], log_scales
-    [batch, n_angles])``."""
+    `palpate.inference.tap_likelihood` scales them: ``(ratios [batch, n_classes] position-major,
+    log_scales [batch, n_angles])``."""
     grid = log_lik.reshape(len(log_lik), CLASSES.n_angles, CLASSES.n_positions)
     scale = grid.max(-1)
-    return np.exp(grid - scale[..., None]).reshape(log_lik.shape), scale
+    ratios = np.exp(grid - scale[..., None]).transpose(0, 2, 1)
+    return ratios.reshape(log_lik.shape), scale
 
 
 def numpy_decide(log_prior, liks, threshold, moves):
     """Tap by tap over the whole batch, vectorised, as `palpate.inference.decide` does it: the
-    belief over the start classes, factored as palpate keeps it (the angles' log-probabilities,
-    and each angle's positions as probabilities); each tap's likelihood gathered where each class
-    has moved to (past an end: the end's); the threshold on the angle marginal; the posterior
-    folded onto the classes where the sensors are at the end. ``liks``: log-likelihoods
-    ``[batch, n_taps, n_classes]``, scaled tap by tap (`numpy_scale`), or already scaled,
-    ``(ratios [batch, n_taps, n_classes], log_scales [batch, n_taps, n_angles])``."""
+    belief over the start classes, factored and laid out as palpate keeps it (the angles'
+    log-probabilities, and each angle's positions as probabilities, position-major); each tap's
+    likelihood gathered, a row of angles for each start position, where that position has moved
+    to (past an end: the end's); the threshold on the angle marginal; the posterior folded onto
+    the classes where the sensors are at the end. ``liks``: log-likelihoods ``[batch, n_taps,
+    n_classes]``, scaled tap by tap (`numpy_scale`), or already scaled, ``(ratios [batch, n_taps,
+    n_classes] position-major, log_scales [batch, n_taps, n_angles])``."""
     scaled = isinstance(liks, tuple)
     batch, n_taps, _ = (liks[0] if scaled else liks).shape
     a, k = CLASSES.n_angles, CLASSES.n_positions
     grid = np.exp(log_prior).reshape(a, k)
     log_angles = np.broadcast_to(np.log(grid.sum(-1)), (batch, a)).copy()
-    positions = np.broadcast_to(grid / grid.sum(-1, keepdims=True), (batch, a, k)).copy()
+    positions = np.broadcast_to((grid / grid.sum(-1, keepdims=True)).T, (batch, k, a)).copy()
     moved = np.zeros(batch, int)
     done = np.zeros(batch, bool)
     for t in range(n_taps):
         ratios, log_scales = (liks[0][:, t], liks[1][:, t]) if scaled else numpy_scale(liks[:, t])
         moved = np.where(done, moved, moved + moves[:, t])
-        seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, None, :]
-        joint = positions * np.take_along_axis(ratios.reshape(batch, a, k), seen, -1)
-        z = joint.sum(-1)
+        seen = np.clip(np.arange(k) + moved[:, None], 0, k - 1)[:, :, None]  # rows, as palpate
+        joint = positions * np.take_along_axis(ratios.reshape(batch, k, a), seen, 1)
+        z = joint.sum(1)
         angles = log_angles + log_scales + np.log(z)
         angles -= logsumexp(angles, axis=-1, keepdims=True)
-        positions = np.where(done[:, None, None], positions, joint / z[..., None])
+        positions = np.where(done[:, None, None], positions, joint / z[:, None, :])
         log_angles = np.where(done[:, None], log_angles, angles)
         done |= np.exp(log_angles).max(-1) > threshold
-    belief = np.exp(log_angles)[..., None] * positions
+    belief = np.exp(log_angles)[..., None] * positions.transpose(0, 2, 1)
     with np.errstate(divide="ignore"):
         return np.log(numpy_fold(belief, moved).reshape(batch, -1))
 

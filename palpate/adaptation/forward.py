@@ -50,10 +50,21 @@ class ForwardState(NamedTuple):
 
 def _rolled(values):
     """``R[d, v] = values[(v - d) mod L]``: row ``d`` is ``values`` (an angle belief, or shift
-    probabilities) rolled by ``d``."""
+    probabilities) rolled by ``d``, a slice of ``values`` twice over (slices of contiguous
+    floats, which XLA's CPU copies vectorised, where a gather of single floats by index is slow).
+    """
     n = values.shape[-1]
-    index = (jnp.arange(n)[None, :] - jnp.arange(n)[:, None]) % n
-    return values[index]
+    twice = jnp.concatenate([values, values])
+    return jax.vmap(lambda d: jax.lax.dynamic_slice_in_dim(twice, n - d, n))(jnp.arange(n))
+
+
+def _correlation(x: Float[Array, " n"], w: Float[Array, " n"]) -> Float[Array, " n"]:
+    """The circular cross-correlation ``c[o] = sum_k x[(o + k) mod n] w[k]`` ``[n]``, as XLA's
+    convolution (a correlation) of ``x`` periodic with ``w``: on a CPU several times as fast as
+    the product with a circulant matrix, which a weighted strategy's conclusion took twice."""
+    periodic = jnp.concatenate([x, x[:-1]])
+    return jax.lax.conv_general_dilated(periodic[None, None], w[None, None], (1,),
+                                        "VALID")[0, 0]  # fmt: skip
 
 
 def shift_divergences(
@@ -72,7 +83,8 @@ def shift_divergences(
     # 0 log 0 = 0: an angle ruled out adds nothing (and the floor keeps 0 x -inf from NaN)
     own = jnp.sum(jnp.where(current > 0, current * log_current, 0.0), axis=-1)
     floor = jnp.finfo(log_previous.dtype).min
-    return own - _rolled(jnp.maximum(log_previous, floor)) @ current  # over the rolls at once
+    # sum_v previous[v - d] current[v] for every d at once: the correlation at -d
+    return own - jnp.roll(_correlation(jnp.maximum(log_previous, floor), current)[::-1], 1)
 
 
 def signed_shift(shift: Int[ArrayLike, "*n"], n_angles: int) -> Int[ArrayLike, "*n"]:
@@ -165,8 +177,10 @@ def predict(log_angle: Float[Array, " n_angles"], shift_probs: Float[Array, " n_
         ``[L]`` log P_predict of the angle (``-inf`` where every contribution underflows).
     """
     peak = log_angle.max()
-    circulant = _rolled(shift_probs).T  # [v, j] = s[v - j]
-    return jnp.log(circulant @ jnp.exp(log_angle - peak)) + peak  # sum_j s[v - j] p(j)
+    # sum_j p[j] s[v - j] = sum_k s[v + 1 + k] p[n - 1 - k]: exact where s is one-hot (the paper's
+    # learner), every other term a zero
+    rolls = _correlation(jnp.roll(shift_probs, -1), jnp.exp(log_angle - peak)[::-1])
+    return jnp.log(rolls) + peak
 
 
 def uniform_positions(log_angle: Float[Array, " n_angles"], classes: ClassSpace = ClassSpace()

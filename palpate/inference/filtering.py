@@ -10,11 +10,12 @@ belief, and a sensor moved off the band and back is where it went, however far
 The filter's own belief is factored by the class hierarchy (`Belief`): the angles'
 log-probabilities, and each angle's distribution of positions as probabilities, position-major
 (a tap's sums over positions then add rows of 72 contiguous floats, which XLA vectorises). A
-tap's likelihood comes scaled angle by angle (`TapLikelihood`, which a table of recorded taps
-holds ready), so a tap costs multiplications and sums, no exponential a class, and the angles'
-tails stay in log space, where no number of taps underflows them; a tap whose products
-underflow within an angle is retaken in log space (`filter_step`'s ``safe``). The positions are
-float32 probabilities: one more than 87 nats below its angle's best is 0, and stays so.
+tap's likelihood comes scaled angle by angle, position-major too (`TapLikelihood`, which a table
+of recorded taps holds ready), so a tap costs a gather of contiguous rows, multiplications and
+sums, no exponential a class, and the angles' tails stay in log space, where no number of taps
+underflows them; a tap whose products underflow within an angle is retaken in log space
+(`filter_step`'s ``safe``). The positions are float32 probabilities: one more than 87 nats below
+its angle's best is 0, and stays so.
 """
 
 from __future__ import annotations
@@ -130,17 +131,19 @@ def angle_major(log_belief: LogBelief, classes: ClassSpace = ClassSpace()) -> Lo
     return _transposed(log_belief, classes.n_positions, classes.n_angles)
 
 
-def _seen(values: LogBelief, moved: Int[ArrayLike, "*batch"], classes: ClassSpace) -> LogBelief:
-    """A tap's values over the (angle-major) classes, its log-likelihood or its ratios, as each
-    start class sees them, position-major: the class that started at position ``p`` is now at
-    ``p + moved``, and a tap past either end of the band is the end's. XLA's CPU runs this
-    gather and transposition as one copy, three times as fast as a gather of the position-major
-    classes themselves."""
-    k = classes.n_positions
-    grid = _grid(values, classes)
-    index = jnp.clip(jnp.arange(k) + jnp.asarray(moved, jnp.int32)[..., None], 0, k - 1)
-    seen = jnp.take_along_axis(grid, jnp.broadcast_to(index[..., None, :], grid.shape), -1)
-    return jnp.swapaxes(seen, -1, -2).reshape(values.shape)
+def _seen(values: LogBelief, moved: Int[ArrayLike, "*batch"], classes: ClassSpace
+          ) -> Float[Array, "*batch n_positions n_angles"]:  # fmt: skip
+    """A tap's values over the position-major classes, its log-likelihood or its ratios, as each
+    start class sees them: the class that started at position ``p`` is now at ``p + moved``, and
+    a tap past either end of the band is the end's. A gather of whole rows of 72 contiguous
+    floats, which XLA's CPU copies vectorised: a fifth of a lane-tap faster than the gather of
+    single floats, transposing, that an angle-major tap needs."""
+    k, n = classes.n_positions, classes.n_angles
+    batch = values.shape[:-1]
+    rows = values.reshape(-1, k, n)
+    moved = jnp.broadcast_to(jnp.asarray(moved, jnp.int32), batch).reshape(-1, 1)
+    index = jnp.clip(jnp.arange(k) + moved, 0, k - 1)
+    return jax.vmap(lambda r, i: r[i])(rows, index).reshape(*batch, k, n)
 
 
 class Belief(NamedTuple):
@@ -162,8 +165,8 @@ class TapLikelihood(NamedTuple):
     ``P(z | c) = ratios[c] * exp(log_scales[angle of c])`` (`tap_likelihood`).
 
     Attributes:
-        ratios: ``[..., n_classes]`` over angle-major classes, in [0, 1]: 1 at each angle's
-            likeliest position.
+        ratios: ``[..., n_classes]`` over position-major classes (`position_major`), as the
+            filter's belief is laid out, in [0, 1]: 1 at each angle's likeliest position.
         log_scales: ``[..., n_angles]``, each angle's largest log-likelihood.
     """
 
@@ -173,12 +176,12 @@ class TapLikelihood(NamedTuple):
 
 @partial(jax.jit, static_argnames="classes")
 def tap_likelihood(log_lik: LogBelief, classes: ClassSpace = ClassSpace()) -> TapLikelihood:
-    """A tap's ``log P(z | c)`` ``[..., n_classes]`` as a `TapLikelihood`: one exponential a
-    class, which a table of recorded taps pays once, not at every tap."""
+    """A tap's ``log P(z | c)`` ``[..., n_classes]`` (angle-major classes) as a `TapLikelihood`:
+    one exponential a class, which a table of recorded taps pays once, not at every tap."""
     grid = _grid(log_lik, classes)
     scale = grid.max(-1)
     ratios = jnp.exp(grid - jnp.where(jnp.isfinite(scale), scale, 0.0)[..., None])
-    return TapLikelihood(ratios.reshape(log_lik.shape), scale)
+    return TapLikelihood(jnp.swapaxes(ratios, -1, -2).reshape(log_lik.shape), scale)
 
 
 @partial(jax.jit, static_argnames="classes")
@@ -258,17 +261,17 @@ def filter_step(belief: Belief, moved: Int[ArrayLike, "*batch"], lik: TapLikelih
         now is its start position plus ``moved``); ``underflow`` where an angle's products may
         have underflowed in the fast arithmetic (never with ``safe``): retake the tap safe.
     """
-    k, n = classes.n_positions, classes.n_angles
+    k = classes.n_positions
     log_lik = None
     if not isinstance(lik, TapLikelihood):
         log_lik, lik = lik, tap_likelihood(lik, classes)
-    seen = _seen(lik.ratios, moved, classes).reshape(*lik.ratios.shape[:-1], k, n)
+    seen = _seen(lik.ratios, moved, classes)
     if safe:
         if log_lik is None:
             log_seen = jnp.log(seen)
         else:  # exact where a ratio underflows
             scale = jnp.where(jnp.isfinite(lik.log_scales), lik.log_scales, 0.0)
-            log_seen = _seen(log_lik, moved, classes).reshape(seen.shape) - scale[..., None, :]
+            log_seen = _seen(position_major(log_lik, classes), moved, classes) - scale[..., None, :]
         log_joint = jnp.log(belief.positions) + log_seen
         log_z = logsumexp(log_joint, axis=-2)
         positions = jnp.exp(log_joint - log_z[..., None, :])

@@ -38,8 +38,12 @@ def test_prediction_is_the_angle_marginal_rolled_by_each_shift_with_uniform_posi
     predicted = uniform_positions(predict(log_angle, jnp.asarray(shifts)), SPACE)
     got = np.exp(np.asarray(predicted)).reshape(L, -1)
     np.testing.assert_allclose(got, np.repeat(expected[:, None] / 18, 18, 1), rtol=1e-4)
-    one_hot = np.exp(np.asarray(predict(log_angle, jax.nn.one_hot(3, L))))
-    np.testing.assert_allclose(one_hot, np.roll(angle, 3), rtol=1e-4)
+    one_hot = predict(log_angle, jax.nn.one_hot(3, L))
+    np.testing.assert_allclose(np.exp(np.asarray(one_hot)), np.roll(angle, 3), rtol=1e-4)
+    # the paper's learner predicts with one shift: the roll itself, every other term a zero
+    peak = log_angle.max()
+    rolled = jax.jit(lambda a: jnp.log(jnp.roll(jnp.exp(a - peak), 3)) + peak)(log_angle)
+    np.testing.assert_array_equal(one_hot, rolled)
 
 
 def test_shift_divergences_are_kl_to_each_roll():

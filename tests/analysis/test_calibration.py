@@ -9,6 +9,7 @@ import xarray as xr
 
 from palpate.analysis import calibration
 from palpate.analysis.calibration import ANCHORS, FREE, anchor_table, objective
+from palpate.inference import angle_major
 from palpate.io import datasets
 from palpate.models import ClassSpace
 from palpate.models.likelihood import training_taps
@@ -164,8 +165,9 @@ def test_fixed_pose_decides_each_threshold_on_the_same_taps():
     for e, a in enumerate(angles):
         taps = [observe(keys[e, t], a * 5.0, offset) for t in range(4)]  # scaled per angle
         k = classes.n_positions
-        rows = np.array([np.log(np.asarray(tap.ratios, float)) + np.repeat(tap.log_scales, k)
+        rows = np.array([np.log(np.asarray(tap.ratios, float)) + np.tile(tap.log_scales, k)
                          for tap in taps])  # fmt: skip
+        rows = np.asarray(angle_major(rows, classes))  # the ratios are position-major
         log_post = np.cumsum(rows, 0)
         post = np.exp(log_post - log_post.max(1, keepdims=True))
         post = (post / post.sum(1, keepdims=True)).reshape(4, classes.n_angles, -1).sum(-1)

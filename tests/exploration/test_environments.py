@@ -7,7 +7,7 @@ import scipy.stats
 
 from palpate.exploration import DatasetEnvironment, SimulatedEnvironment
 from palpate.exploration.environments import SCALED_SPAN, _NearestTap
-from palpate.inference import TapLikelihood
+from palpate.inference import TapLikelihood, angle_major
 from palpate.models import ClassSpace, HistogramLikelihood
 
 SPACE = ClassSpace()
@@ -76,8 +76,8 @@ def test_dataset_observer_is_the_likelihood_of_the_drawn_tap(environment, defaul
     got = observe(key, 200.0, -1.2)  # scaled angle by angle for the filter
     grid = np.asarray(expected).reshape(SPACE.n_angles, SPACE.n_positions)
     np.testing.assert_allclose(got.log_scales, grid.max(-1), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(np.log(got.ratios) + np.repeat(got.log_scales, SPACE.n_positions),
-                               expected, rtol=1e-5, atol=1e-5)  # fmt: skip
+    log_lik = np.log(got.ratios) + np.tile(got.log_scales, SPACE.n_positions)  # position-major
+    np.testing.assert_allclose(angle_major(log_lik, SPACE), expected, rtol=1e-5, atol=1e-5)
 
 
 class _Sharpened(NamedTuple):
@@ -100,5 +100,6 @@ def test_a_table_is_scaled_only_where_float32_holds_its_ratios(environment, defa
         assert isinstance(got, TapLikelihood) == (factor == 1.0)
         if factor == 1.0:
             assert float(np.log(got.ratios).min()) >= -SCALED_SPAN
-            got = np.log(got.ratios) + np.repeat(got.log_scales, SPACE.n_positions)
+            got = angle_major(np.log(got.ratios) + np.tile(got.log_scales, SPACE.n_positions),
+                              SPACE)  # fmt: skip
         np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-4)

@@ -142,7 +142,8 @@ def test_a_taps_likelihood_is_scaled_angle_by_angle():
     lik = tap_likelihood(log_lik.astype(np.float32))
     grid = log_lik.reshape(2, SPACE.n_angles, SPACE.n_positions)
     np.testing.assert_allclose(lik.log_scales, grid.max(-1), rtol=1e-6)
-    ratios = np.asarray(lik.ratios).reshape(grid.shape)
+    ratios = np.asarray(lik.ratios).reshape(2, SPACE.n_positions, SPACE.n_angles)  # position-major
+    ratios = ratios.swapaxes(-1, -2)
     np.testing.assert_allclose(ratios.max(-1), 1.0)
     np.testing.assert_allclose(ratios, np.exp(grid - grid.max(-1, keepdims=True)), rtol=1e-5,
                                atol=1e-7)  # fmt: skip
