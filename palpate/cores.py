@@ -6,7 +6,21 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["a_cpu_device_a_core", "cpu_ticks", "stolen_note", "stolen_since", "usable_cores"]
+__all__ = [
+    "LOOP_PROGRAMS",
+    "a_cpu_device_a_core",
+    "cpu_ticks",
+    "stolen_note",
+    "stolen_since",
+    "usable_cores",
+]
+
+LOOP_PROGRAMS = {"xla_cpu_copy_insertion_use_region_analysis": True}
+"""XLA's compiler options for palpate's programs of loops in loops (an experiment's lanes,
+`decide`'s blocks): copy insertion by region analysis, which finds more of a loop's buffers dead
+and drops their copies (in the weighted prior's lanes 87 of 307, two of the three of the
+beliefs, ``[64, 18, 72]``, at every conclusion), the results the same (docs/performance.md).
+XLA's CPU reads it, other devices ignore it."""
 
 
 def usable_cores() -> int:

@@ -12,7 +12,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from palpate.adaptation.strategies import strategy_named
-from palpate.cores import usable_cores
+from palpate.cores import LOOP_PROGRAMS, usable_cores
 from palpate.exploration.contour import START_SPREAD_MM, contour_runs, following_defaults
 from palpate.exploration.lanes import check_reposition
 from palpate.inference.evidence import check_thresholds
@@ -228,7 +228,7 @@ def in_memory(template: xr.Dataset, blocks) -> xr.Dataset:
 # every likelihood's parameters
 _STATIC = ("strategy", "contour", "classes", "n_decisions", "max_taps", "step_mm", "u_fix",
            "start_spread_mm", "n_lanes", "reposition")  # fmt: skip
-_contour_runs = jax.jit(contour_runs, static_argnames=_STATIC)
+_contour_runs = jax.jit(contour_runs, static_argnames=_STATIC, compiler_options=LOOP_PROGRAMS)
 
 
 def _compiled_runs(*args, observe, n_runs, **static):
@@ -240,7 +240,7 @@ def _compiled_runs(*args, observe, n_runs, **static):
         hash(tuple(static.values()))
         lower = partial(_contour_runs.lower, **static)
     except TypeError:
-        lower = jax.jit(partial(contour_runs, **static)).lower
+        lower = jax.jit(partial(contour_runs, **static), compiler_options=LOOP_PROGRAMS).lower
     return lower(*args, observe=observe, n_runs=n_runs).compile()
 
 

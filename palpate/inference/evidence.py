@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from palpate.cores import usable_cores
+from palpate.cores import LOOP_PROGRAMS, usable_cores
 from palpate.inference.filtering import (
     Belief,
     TapLikelihood,
@@ -287,7 +287,8 @@ def _cores(n_episodes: int, block: int) -> int:
     return max(1, min(usable_cores(), n_episodes // (2 * block)))
 
 
-@partial(jax.jit, static_argnames=("size", "max_taps", "classes", "block"))
+@partial(jax.jit, static_argnames=("size", "max_taps", "classes", "block"),
+         compiler_options=LOOP_PROGRAMS)  # fmt: skip
 def _decide(log_prior, liks, threshold, first, *, moves, size, max_taps, classes, block):
     """`decide` for one threshold on the ``size`` episodes from ``first`` on, ``block`` at a
     time, each block tap by tap until its last episode is decided: an episode's taps are in step
