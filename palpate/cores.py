@@ -20,7 +20,7 @@ LOOP_PROGRAMS = {"xla_cpu_copy_insertion_use_region_analysis": True}
 `decide`'s blocks): copy insertion by region analysis, which finds more of a loop's buffers dead
 and drops their copies (in the weighted prior's lanes 87 of 307, two of the three of the
 beliefs, ``[64, 18, 72]``, at every conclusion), the results the same (docs/performance.md).
-XLA's CPU reads it, other devices ignore it."""
+An option of XLA's CPU compiler, measured there alone (no GPU was lent to this work)."""
 
 
 def usable_cores() -> int:
